@@ -1,0 +1,19 @@
+"""User-facing failures.
+
+A user mistake (a bad file, a missing channel, a non-physical value) is an `InputError`: the CLI
+prints its message on one line and exits with code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """Bad input from the user: the message names the file, the channel and the sample."""
+
+    def __init__(self, message: str, *, path: str | None = None):
+        self.path = None if path is None else str(path)
+        super().__init__(f"{path}: {message}" if path is not None else message)
+
+
+class SimulationError(RuntimeError):
+    """A simulation diverged (NaN or inf); the message gives the time and the parameters."""

@@ -1,0 +1,90 @@
+"""Units: the spellings a log may use, and their factor to SI.
+
+Inside diffsim every quantity is SI at the joint side: rad, rad/s, N m for a rotary joint;
+m, m/s, N for a prismatic one.
+"""
+
+from __future__ import annotations
+
+import math
+
+# unit -> (SI unit, factor to multiply by)
+_TO_SI: dict[str, tuple[str, float]] = {
+    "rad": ("rad", 1.0),
+    "deg": ("rad", math.pi / 180.0),
+    "m": ("m", 1.0),
+    "mm": ("m", 1e-3),
+    "rad/s": ("rad/s", 1.0),
+    "deg/s": ("rad/s", math.pi / 180.0),
+    "m/s": ("m/s", 1.0),
+    "mm/s": ("m/s", 1e-3),
+    "rad/s^2": ("rad/s^2", 1.0),
+    "m/s^2": ("m/s^2", 1.0),
+    "N": ("N", 1.0),
+    "Nm": ("N m", 1.0),
+    "N m": ("N m", 1.0),
+    "N*m": ("N m", 1.0),
+    "A": ("A", 1.0),
+    "mA": ("A", 1e-3),
+    "V": ("V", 1.0),
+    "s": ("s", 1.0),
+    "ms": ("s", 1e-3),
+    "1": ("1", 1.0),
+}
+
+UNITS = tuple(_TO_SI)
+
+# role -> SI unit for (rotary, prismatic)
+_ROLE_UNITS: dict[str, tuple[str, str]] = {
+    "time": ("s", "s"),
+    "position": ("rad", "m"),
+    "reference": ("rad", "m"),
+    "velocity": ("rad/s", "m/s"),
+    "torque": ("N m", "N"),
+    "torque_measured": ("N m", "N"),
+    "external": ("N m", "N"),
+    "current": ("A", "A"),
+    "voltage": ("V", "V"),
+}
+
+ROLES = tuple(_ROLE_UNITS)
+
+
+def to_si(unit: str) -> tuple[str, float]:
+    """(SI unit, factor) for a unit spelling; `KeyError` if unknown."""
+    return _TO_SI[unit]
+
+
+def role_unit(role: str, joint: str) -> str:
+    """The SI unit of a channel role for a rotary or prismatic joint."""
+    base = role.rsplit(".", 1)[-1]  # "knee.position" -> "position"
+    rotary, prismatic = _ROLE_UNITS[base]
+    return rotary if joint == "rotary" else prismatic
+
+
+def parameter_unit(name: str, joint: str) -> str:
+    """The SI unit of a joint parameter (DESIGN.md names)."""
+    angle, torque = ("rad", "N m") if joint == "rotary" else ("m", "N")
+    return {
+        "inertia": "kg m^2" if joint == "rotary" else "kg",
+        "damping": f"{torque} s/{angle}",
+        "coulomb": torque,
+        "static": torque,
+        "stribeck_velocity": f"{angle}/s",
+        "bristle_stiffness": f"{torque}/{angle}",
+        "bristle_damping": f"{torque} s/{angle}",
+        "offset": torque,
+        "gravity": torque,
+        "gravity_angle": angle,
+        "gear_ratio": "1",
+        "motor_inertia": "kg m^2",
+        "motor_damping": "N m s/rad",
+        "motor_coulomb": "N m",
+        "cogging_amplitude": "N m",
+        "cogging_periods": "1",
+        "torque_limit": torque,
+        "lower_limit": angle,
+        "upper_limit": angle,
+        "stop_stiffness": f"{torque}/{angle}",
+        "stop_damping": f"{torque} s/{angle}",
+    }[name]
