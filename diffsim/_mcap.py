@@ -1,0 +1,329 @@
+"""Recordings as MCAP files: JSON messages with a JSON Schema, units and metadata in records.
+
+Layout (the self-describing convention Foxglove reads and plots):
+
+- one topic per trial, `/trials/<name>`, message encoding "json", with a "jsonschema" schema
+  whose properties are `t` and the trial's channel roles, each described with its unit;
+- one message per sample, `{"t": seconds, "<role>": value, ...}`, log_time = round(t * 1e9) ns,
+  shifted so the earliest sample of the file is at 0 when a trial starts before t = 0;
+- a metadata record `diffsim.recording` (format version, recording metadata, trial names) and
+  one `diffsim.trial.<name>` per trial (kind, joint, samples, units, channel order, metadata).
+  Metadata values must be strings, so each is JSON.
+
+Python's `json` writes floats by `repr`, which reads back to the same double, so a recording
+written and read back is equal to the bit. Reading validates every CRC (chunks, the data
+section and the summary): a corrupt file is an `InputError`, never a silently wrong signal.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import struct
+import zlib
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.records import Channel as McapChannel
+from mcap.records import DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from ._errors import InputError
+from ._files import atomic_open
+from ._recording import Channel, Recording, Trial
+
+FORMAT = "diffsim.recording"
+VERSION = 1
+PROFILE = "diffsim"
+_TRIAL_PREFIX = "diffsim.trial."
+_TOPIC_PREFIX = "/trials/"
+_MAGIC = b"\x89MCAP0\r\n"
+_MAGIC_AND_CRC = 8 + 4  # the file ends with the footer's summary CRC, then the 8-byte magic
+_CHUNK_SIZE = 4 * 1024 * 1024  # a few chunks per long trial: fewer CRC/compression calls
+
+
+def _compression() -> CompressionType:
+    """zstd when the `zstandard` module is present, else lz4, else none (mcap's own fallback
+    would raise)."""
+    for kind, module in ((CompressionType.ZSTD, "zstandard"), (CompressionType.LZ4, "lz4")):
+        try:
+            __import__(module)
+            return kind
+        except ImportError:
+            continue
+    return CompressionType.NONE
+
+
+# -- writing ------------------------------------------------------------------------------------
+
+
+def write_recording(path: str | os.PathLike, recording: Recording, *, force: bool = False) -> None:
+    """Write `recording` to an MCAP file at `path`, atomically.
+
+    Args:
+        path: the output file; an existing one is replaced only when `force`.
+        recording: its values must be finite and its metadata JSON that reads back equal
+            (strings as keys; lists, not tuples), else `ValueError`, before anything is written.
+        force: replace an existing `path`.
+    """
+    documents = [_trial_document(trial) for trial in recording.trials]
+    recording_meta = _json(recording.metadata, "recording metadata")
+    offset = min((min(0.0, float(t.time[0])) for t in recording.trials if t.time.size), default=0.0)
+    with atomic_open(path, "wb", force=force) as f:
+        writer = Writer(
+            f, chunk_size=_CHUNK_SIZE, compression=_compression(), enable_data_crcs=True
+        )
+        writer.start(profile=PROFILE, library=f"diffsim/{VERSION}")
+        for trial, document in zip(recording.trials, documents, strict=True):
+            _write_trial(writer, trial, document, offset)
+        writer.add_metadata(
+            FORMAT,
+            {
+                "version": str(VERSION),
+                "metadata": recording_meta,
+                "trials": json.dumps([t.name for t in recording.trials]),
+            },
+        )
+        writer.finish()
+
+
+def _trial_document(trial: Trial) -> dict[str, str]:
+    """The `diffsim.trial.<name>` metadata record (every value a string, as MCAP requires)."""
+    for role, channel in [("t", Channel(trial.time, "s")), *trial.channels.items()]:
+        bad = np.flatnonzero(~np.isfinite(channel.values))
+        if bad.size:
+            raise ValueError(
+                f"trial {trial.name!r}, channel {role!r}, sample {bad[0]}: "
+                f"{channel.values[bad[0]]} is not finite (JSON has no NaN or inf)"
+            )
+        if channel.values.shape != trial.time.shape:
+            raise ValueError(
+                f"trial {trial.name!r}, channel {role!r}: {channel.values.shape[0]} samples, "
+                f"time has {trial.time.shape[0]}"
+            )
+    return {
+        "name": trial.name,
+        "kind": trial.kind,
+        "joint": trial.joint,
+        "topic": _TOPIC_PREFIX + trial.name,
+        "samples": str(trial.time.size),
+        "sample_rate": json.dumps(trial.sample_rate if trial.time.size > 1 else None),
+        "channels": json.dumps(list(trial.channels)),
+        "units": json.dumps({role: c.unit for role, c in trial.channels.items()}),
+        "metadata": _json(trial.metadata, f"trial {trial.name!r} metadata"),
+    }
+
+
+def _json(metadata: Mapping[str, Any], what: str) -> str:
+    """JSON of `metadata`, refusing what would not read back equal (tuples, int keys, NaN)."""
+    try:
+        text = json.dumps(dict(metadata), allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{what} is not JSON: {e}") from None
+    if json.loads(text) != dict(metadata):
+        raise ValueError(f"{what} would not read back equal from JSON (tuples? non-str keys?)")
+    return text
+
+
+def _schema(trial: Trial) -> bytes:
+    properties = {"t": {"type": "number", "description": "time [s]"}}
+    for role, channel in trial.channels.items():
+        properties[role] = {"type": "number", "description": f"{role} [{channel.unit}]"}
+    schema = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": f"diffsim sample of trial {trial.name}",
+        "type": "object",
+        "properties": properties,
+        "required": list(properties),
+    }
+    return json.dumps(schema).encode()
+
+
+def _write_trial(writer: Writer, trial: Trial, document: dict[str, str], offset: float) -> None:
+    schema_id = writer.register_schema(
+        name=f"{_TRIAL_PREFIX}{trial.name}", encoding="jsonschema", data=_schema(trial)
+    )
+    channel_id = writer.register_channel(
+        topic=document["topic"], message_encoding="json", schema_id=schema_id
+    )
+    keys = ["t", *trial.channels]
+    # tolist() gives Python floats, whose repr (what json writes) reads back to the same bits.
+    columns = [trial.time.tolist(), *(c.values.tolist() for c in trial.channels.values())]
+    encode = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
+    for sequence, row in enumerate(zip(*columns, strict=True)):
+        ns = round((row[0] - offset) * 1e9)
+        writer.add_message(
+            channel_id=channel_id,
+            log_time=ns,
+            publish_time=ns,
+            sequence=sequence,
+            data=encode(dict(zip(keys, row, strict=True))).encode(),
+        )
+    writer.add_metadata(_TRIAL_PREFIX + trial.name, document)
+
+
+# -- reading ------------------------------------------------------------------------------------
+
+
+def read_recording(path: str | os.PathLike) -> Recording:
+    """Read a recording written by `write_recording`.
+
+    Raises:
+        InputError: naming the file and what is wrong, if it cannot be read, is not MCAP, is
+            corrupt or truncated (CRC checks), or is MCAP but not a diffsim recording.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputError(f"cannot read: {e.strerror}", path=path) from None
+    records = _records(data, path)
+    return _recording(records, path)
+
+
+def _records(data: bytes, path: Path) -> list:
+    """Every record of the file, chunks opened, with each CRC checked."""
+    try:
+        records = list(StreamReader(io.BytesIO(data), validate_crcs=True).records)
+    # The mcap library signals corrupt bytes with many types (McapError, its CRC ValueError,
+    # struct.error, the decompressors' errors, EOFError, ...); all mean the same to the user.
+    except Exception as e:  # noqa: BLE001
+        raise InputError(
+            f"not a readable MCAP file (corrupt or truncated?): {_why(e)}", path=path
+        ) from None
+    footers = [r for r in records if isinstance(r, Footer)]
+    if len(footers) != 1:
+        raise InputError("not a complete MCAP file (no footer: truncated?)", path=path)
+    # The reader checks the data-section CRC only if it meets a DataEnd record carrying one; a
+    # flipped opcode would make it skip that record, and the check, silently.
+    if not any(isinstance(r, DataEnd) and r.data_section_crc for r in records):
+        raise InputError("corrupt MCAP file: no data-section CRC to check", path=path)
+    _check_summary_crc(data, footers[0], path)
+    _check_framing(data, path)
+    return records
+
+
+def _check_framing(data: bytes, path: Path) -> None:
+    # The reader trusts a record's fields over its length prefix, and the DataEnd record's own
+    # prefix lies outside every CRC; walking the top-level lengths catches a flip there too.
+    position, end = len(_MAGIC), len(data) - len(_MAGIC)
+    while position + 9 <= end:  # opcode (1 byte) and length (8)
+        (length,) = struct.unpack_from("<Q", data, position + 1)
+        position += 1 + 8 + length
+    if position != end or data[-len(_MAGIC) :] != _MAGIC:
+        raise InputError("corrupt MCAP file: record lengths do not add up", path=path)
+
+
+def _why(error: Exception) -> str:
+    return str(error) or type(error).__name__
+
+
+def _check_summary_crc(data: bytes, footer: Footer, path: Path) -> None:
+    # The stream reader checks the data section; the summary (indexes, statistics) has its own
+    # CRC in the footer, which it leaves alone. A flipped bit there is still a corrupt file.
+    if footer.summary_crc == 0 or footer.summary_start == 0:
+        return
+    end = len(data) - _MAGIC_AND_CRC
+    if not 0 < footer.summary_start <= end:
+        raise InputError("corrupt MCAP footer (summary offset out of range)", path=path)
+    if zlib.crc32(data[footer.summary_start : end]) != footer.summary_crc:
+        raise InputError("corrupt MCAP file: summary CRC mismatch", path=path)
+
+
+def _recording(records: Iterable, path: Path) -> Recording:
+    metadata: dict[str, dict[str, str]] = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, McapChannel] = {}
+    messages: dict[int, list[bytes]] = {}
+    for r in records:
+        if isinstance(r, Metadata):
+            metadata[r.name] = r.metadata
+        elif isinstance(r, Schema):
+            schemas[r.id] = r
+        elif isinstance(r, McapChannel):
+            channels[r.id] = r
+        elif isinstance(r, Message):
+            messages.setdefault(r.channel_id, []).append(r.data)
+    head = metadata.get(FORMAT)
+    if head is None:
+        raise InputError(
+            f"an MCAP file, but not a diffsim recording (no {FORMAT!r} metadata)",
+            path=path,
+        )
+    try:
+        version = int(head["version"])
+        names = json.loads(head["trials"])
+        recording_meta = json.loads(head["metadata"])
+    except (KeyError, ValueError) as e:
+        raise InputError(f"malformed {FORMAT!r} metadata: {_why(e)}", path=path) from None
+    if version > VERSION:
+        raise InputError(f"format version {version}; this diffsim reads up to {VERSION}", path=path)
+    by_topic = {c.topic: c for c in channels.values()}
+    trials = []
+    for name in names:
+        document = metadata.get(_TRIAL_PREFIX + str(name))
+        if document is None:
+            raise InputError(f"trial {name!r}: no {_TRIAL_PREFIX}{name} metadata", path=path)
+        trials.append(_trial(document, by_topic, schemas, messages, path))
+    return Recording(tuple(trials), recording_meta)
+
+
+def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
+    name = document.get("name", "?")
+    where = f"trial {name!r}"
+    try:
+        roles = json.loads(document["channels"])
+        units = json.loads(document["units"])
+        samples = int(document["samples"])
+        trial_meta = json.loads(document["metadata"])
+        topic, kind, joint = document["topic"], document["kind"], document["joint"]
+    except (KeyError, ValueError) as e:
+        raise InputError(f"{where}: malformed metadata: {_why(e)}", path=path) from None
+    channel = by_topic.get(topic)
+    if channel is None:
+        raise InputError(f"{where}: no channel on topic {topic!r}", path=path)
+    _check_schema(schemas.get(channel.schema_id), channel, ["t", *roles], where, path)
+    rows = messages.get(channel.id, [])
+    if len(rows) != samples:
+        raise InputError(f"{where}: {len(rows)} messages, metadata says {samples}", path=path)
+    columns = _columns(rows, ["t", *roles], where, path)
+    return Trial(
+        name=name,
+        kind=kind,
+        joint=joint,
+        time=columns[0],
+        channels={r: Channel(c, units[r]) for r, c in zip(roles, columns[1:], strict=True)},
+        metadata=trial_meta,
+    )
+
+
+def _check_schema(schema, channel, keys: list[str], where: str, path: Path) -> None:
+    if schema is None or schema.encoding != "jsonschema" or channel.message_encoding != "json":
+        raise InputError(f"{where}: expected JSON messages with a jsonschema schema", path=path)
+    try:
+        properties = json.loads(schema.data)["properties"]
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}: schema is not a JSON Schema object", path=path) from None
+    if sorted(properties) != sorted(keys):
+        raise InputError(
+            f"{where}: schema has properties {sorted(properties)}, expected {sorted(keys)}",
+            path=path,
+        )
+
+
+def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list[np.ndarray]:
+    table = []
+    for k, row in enumerate(rows):
+        try:
+            sample = json.loads(row)
+            values = [sample[key] for key in keys]
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"{where}, sample {k}: bad message: {_why(e)}", path=path) from None
+        if not all(type(v) in (float, int) for v in values):  # bool is not a number here
+            raise InputError(f"{where}, sample {k}: a value is not a number: {values}", path=path)
+        table.append(values)
+    return list(np.array(table, dtype=np.float64).reshape(len(rows), len(keys)).T)
