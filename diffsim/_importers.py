@@ -1,0 +1,411 @@
+"""Logs from CSV, TXT and MAT files into a `Recording`, through a column mapping.
+
+A channel spec `ROLE=SOURCE[*SCALE][:UNIT]` says where a role comes from and how to make it
+SI: SI value = raw value * SCALE * factor(UNIT). SOURCE is a column name (files with a header
+row), a 0-based column index, or a MAT variable; SCALE a number or (MAT files) a scalar
+variable, e.g. `torque=vir*gtau` for EMPS, whose force is controller volts times N/V.
+
+Every user mistake is an `InputError` on one line naming the file, the column or variable and
+the row (the 1-based line of the file) or sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._errors import InputError
+from ._recording import JOINTS, KINDS, Channel, Recording, Trial
+from ._units import ROLES, UNITS, role_unit, to_si
+
+_MAT_SUFFIXES = (".mat",)
+_DELIMITERS = (",", "\t", ";")  # else runs of whitespace
+_SPEC = re.compile(r"^(?P<role>[^=]+)=(?P<source>[^*:]+)(\*(?P<scale>[^:]+))?(:(?P<unit>.+))?$")
+# Degree steps of common incremental encoders (360 / counts per revolution): angles in degrees
+# that are logged as rad show these quanta.
+_DEGREE_STEPS = tuple(360.0 / n for n in (500, 1000, 1024, 2000, 2048, 4000, 4096, 8192, 10000))
+
+
+class DegreesWarning(UserWarning):
+    """An angle given as rad looks like degrees."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ChannelSpec:
+    """One parsed `ROLE=SOURCE[*SCALE][:UNIT]`; `unit` None means the values are SI already."""
+
+    text: str
+    role: str
+    source: str
+    scale: str | None
+    unit: str | None
+
+
+def parse_channel(text: str, *, joint: str = "rotary") -> ChannelSpec:
+    """Parse and check one channel spec; `InputError` naming what is wrong."""
+    m = _SPEC.match(text.strip())
+    if m is None:
+        raise InputError(f"channel spec {text!r} is not ROLE=SOURCE[*SCALE][:UNIT]")
+    role, source = m["role"].strip(), m["source"].strip()
+    scale = None if m["scale"] is None else m["scale"].strip()
+    unit = None if m["unit"] is None else m["unit"].strip()
+    if role not in ROLES:
+        raise InputError(
+            f"channel spec {text!r}: unknown role {role!r} (known: {', '.join(ROLES)})"
+        )
+    if unit is not None:
+        if unit not in UNITS:
+            raise InputError(
+                f"channel spec {text!r}: unknown unit {unit!r} (known: {', '.join(UNITS)})"
+            )
+        expected = role_unit(role, joint)
+        if to_si(unit)[0] != expected:
+            raise InputError(
+                f"channel spec {text!r}: {unit} is not a unit of {role} for a {joint} joint "
+                f"(SI: {expected})"
+            )
+    return ChannelSpec(text, role, source, scale, unit)
+
+
+def import_log(
+    src: str | os.PathLike,
+    *,
+    kind: str,
+    channels: Sequence[str],
+    joint: str = "rotary",
+    rate: float | None = None,
+    skip_rows: int = 0,
+    name: str | None = None,
+    controller: Mapping[str, Any] | None = None,
+) -> Recording:
+    """Read a CSV, TXT or MAT log into a one-trial `Recording` in SI units.
+
+    Args:
+        src: the log. `.mat` is read with `scipy.io.loadmat`; anything else as delimited text
+            (comma, tab, semicolon or whitespace, detected), with or without a header row;
+            blank lines and lines starting with "#" are skipped.
+        kind: the trial kind (`diffsim._recording.KINDS`).
+        channels: channel specs `ROLE=SOURCE[*SCALE][:UNIT]`; one may be `time=...` [s].
+        joint: "rotary" (rad, N m) or "prismatic" (m, N).
+        rate: sample rate [Hz] for logs without a time channel: t = k / rate.
+        skip_rows: lines to drop from the top of a text file, before any header.
+        name: the trial name; the file's stem if None.
+        controller: what is known of the controller that produced the log (JSON-able), kept
+            as the trial's "controller" metadata.
+
+    Metadata of the trial: "source" (file name), "channels" (the specs), "scales" (role ->
+    SCALE value used), "rate" (if given), "constants" (MAT files: every scalar variable).
+
+    Warns:
+        DegreesWarning: a rotary position or reference taken as rad that looks like degrees.
+    """
+    path = Path(src)
+    specs = _check_arguments(kind, joint, rate, channels)
+    source = _open(path, skip_rows)
+    values = {s.role: source.column(s.source) for s in specs}
+    _check_lengths(values, specs, source)
+    scales = {s.role: source.scale(s.scale, s.role) for s in specs if s.scale is not None}
+    for s in specs:
+        factor = 1.0 if s.unit is None else to_si(s.unit)[1]
+        values[s.role] = values[s.role] * scales.get(s.role, 1.0) * factor
+    time_spec = next((s for s in specs if s.role == "time"), None)
+    samples = values[specs[0].role].size
+    time = _time(values.pop("time", None), time_spec, rate, source, samples)
+    for s in specs:
+        if s.role in ("position", "reference") and joint == "rotary" and s.unit in (None, "rad"):
+            _warn_if_degrees(values[s.role], s, path)
+    metadata: dict[str, Any] = {
+        "source": path.name,
+        "channels": [s.text for s in specs],
+        "scales": scales,
+    }
+    if rate is not None:
+        metadata["rate"] = float(rate)
+    metadata.update(source.extra_metadata())
+    if controller is not None:
+        metadata["controller"] = dict(controller)
+    trial_channels = {r: Channel(v, role_unit(r, joint)) for r, v in values.items()}
+    return Recording((Trial(name or path.stem, kind, joint, time, trial_channels, metadata),))
+
+
+def _check_arguments(kind, joint, rate, channels) -> list[ChannelSpec]:
+    if kind not in KINDS:
+        raise InputError(f"unknown trial kind {kind!r} (known: {', '.join(KINDS)})")
+    if joint not in JOINTS:
+        raise InputError(f"unknown joint {joint!r} (known: {', '.join(JOINTS)})")
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InputError(f"the rate must be a positive number of Hz, got {rate}")
+    specs = [parse_channel(c, joint=joint) for c in channels]
+    if not [s for s in specs if s.role != "time"]:
+        raise InputError("no channels mapped: give at least one ROLE=SOURCE besides time")
+    roles = [s.role for s in specs]
+    for role in roles:
+        if roles.count(role) > 1:
+            raise InputError(f"role {role!r} is mapped more than once")
+    has_time = "time" in roles
+    if has_time and rate is not None:
+        raise InputError("give either a time channel or a rate, not both")
+    if not has_time and rate is None:
+        raise InputError("no time: map a time channel (time=SOURCE) or give a rate in Hz")
+    return specs
+
+
+def _open(path: Path, skip_rows: int):
+    if not path.is_file():
+        raise InputError("no such file", path=path)
+    if path.suffix.lower() in _MAT_SUFFIXES:
+        return _MatSource(path)
+    return _TextSource(path, skip_rows)
+
+
+def _check_lengths(values: dict[str, np.ndarray], specs: list[ChannelSpec], source) -> None:
+    first = specs[0]
+    for s in specs[1:]:
+        if values[s.role].size != values[first.role].size:
+            raise InputError(
+                f"{s.role} ({source.describe(s.source)}) has {values[s.role].size} samples, "
+                f"{first.role} ({source.describe(first.source)}) has {values[first.role].size}",
+                path=source.path,
+            )
+    if values[first.role].size < 2:
+        raise InputError(f"{values[first.role].size} sample(s); a trial needs 2", path=source.path)
+
+
+def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: int) -> np.ndarray:
+    """Sample times [s]: the time channel, checked to strictly increase, or k / rate."""
+    if time is None:
+        return np.arange(samples) / rate
+    steps = np.diff(time)
+    bad = np.flatnonzero(~(steps > 0))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise InputError(
+            f"{source.describe(spec.source)}, {source.locate(k)}: time {time[k]!r} s does not "
+            f"strictly increase (previous sample: {time[k - 1]!r} s)",
+            path=source.path,
+        )
+    return time
+
+
+def _warn_if_degrees(angle: np.ndarray, spec: ChannelSpec, path: Path) -> None:
+    span = float(np.ptp(angle))
+    steps = np.abs(np.diff(angle))
+    steps = steps[steps > 0]
+    quantum = float(steps.min()) if steps.size else 0.0
+    on_degree_grid = any(
+        math.isclose(quantum, q, rel_tol=1e-6) and np.allclose(steps / q, np.round(steps / q))
+        for q in _DEGREE_STEPS
+    )
+    if span > 8 * math.pi or on_degree_grid:
+        why = (
+            f"it spans {span:.4g} rad"
+            if span > 8 * math.pi
+            else f"it moves in steps of {quantum:g}"
+        )
+        warnings.warn(
+            f"{path}: {spec.role} ({spec.text}) is taken as rad, but {why}: degrees? "
+            f"If so, add the unit: {spec.role}={spec.source}:deg",
+            DegreesWarning,
+            stacklevel=3,
+        )
+
+
+class _TextSource:
+    """A delimited text log: cells as strings, each data row with its 1-based file line."""
+
+    def __init__(self, path: Path, skip_rows: int):
+        self.path = path
+        try:
+            text = path.read_text(encoding="utf-8-sig")  # -sig: drop a BOM from Excel
+        except (OSError, UnicodeDecodeError) as e:
+            raise InputError(f"cannot read as text: {e}", path=path) from None
+        lines = [
+            (n, line)
+            for n, line in enumerate(text.splitlines()[skip_rows:], start=skip_rows + 1)
+            if line.strip() and not line.lstrip().startswith("#")
+        ]
+        if not lines:
+            raise InputError(f"no data (after skipping {skip_rows} rows)", path=path)
+        self.delimiter = _delimiter([line for _, line in lines[:50]])
+        rows = [(n, self._split(line)) for n, line in lines]
+        self.header: list[str] | None = None
+        if not all(_is_number(c) for c in rows[0][1]):
+            self.header = [c.strip("\"'") for c in rows[0][1]]
+            rows = rows[1:]
+        if not rows:
+            raise InputError("a header row but no data rows", path=path)
+        self.lines = [n for n, _ in rows]
+        self.rows = [cells for _, cells in rows]
+        self.samples = len(rows)
+
+    def _split(self, line: str) -> list[str]:
+        if self.delimiter is None:
+            return line.split()
+        return [c.strip() for c in line.split(self.delimiter)]
+
+    def _index(self, source: str) -> int:
+        if self.header is not None and source in self.header:
+            return self.header.index(source)
+        if source.isdigit():
+            return int(source)
+        if self.header is None:
+            raise InputError(
+                f"column {source!r}: the file has no header row, so give a 0-based column index",
+                path=self.path,
+            )
+        raise InputError(
+            f"no column {source!r} (columns: {', '.join(self.header)})", path=self.path
+        )
+
+    def describe(self, source: str) -> str:
+        j = self._index(source)
+        if self.header is not None and j < len(self.header):
+            return f"column {j} ({self.header[j]!r})"
+        return f"column {j}"
+
+    def locate(self, k: int) -> str:
+        return f"line {self.lines[k]}"
+
+    def column(self, source: str) -> np.ndarray:
+        """The column's values as float64 [samples]; `InputError` at the first bad cell."""
+        j = self._index(source)
+        where = self.describe(source)
+        out = np.empty(self.samples)
+        for k, cells in enumerate(self.rows):
+            if j >= len(cells):
+                raise InputError(
+                    f"{where}, {self.locate(k)}: the row has only {len(cells)} column(s)",
+                    path=self.path,
+                )
+            try:
+                out[k] = float(cells[j])
+            except ValueError:
+                raise InputError(
+                    f"{where}, {self.locate(k)}: {cells[j]!r} is not a number", path=self.path
+                ) from None
+            if not math.isfinite(out[k]):
+                raise InputError(
+                    f"{where}, {self.locate(k)}: {cells[j]!r} is not finite", path=self.path
+                )
+        return out
+
+    def scale(self, text: str, role: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(
+                f"{role}: scale {text!r} is not a number (named scales come from MAT files)",
+                path=self.path,
+            ) from None
+        return _finite_scale(value, text, role, self.path)
+
+    def extra_metadata(self) -> dict[str, Any]:
+        return {}
+
+
+class _MatSource:
+    """A MATLAB file (v4 to v7.2, as `scipy.io.loadmat` reads): each variable a vector."""
+
+    def __init__(self, path: Path):
+        import scipy.io
+
+        self.path = path
+        try:
+            self.variables = {
+                k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")
+            }
+        # scipy raises ValueError, TypeError, NotImplementedError (v7.3), MatReadError, ... for
+        # a file that is not a MAT file it can read; to the user they are all "cannot read".
+        except Exception as e:  # noqa: BLE001
+            raise InputError(f"not a MAT file scipy can read: {e}", path=path) from None
+        if not self.variables:
+            raise InputError("no variables in the MAT file", path=path)
+
+    def describe(self, source: str) -> str:
+        return f"variable {source!r}"
+
+    def locate(self, k: int) -> str:
+        return f"sample {k}"
+
+    def column(self, source: str) -> np.ndarray:
+        """The variable as float64 [samples]; `InputError` if absent, not a vector, not finite."""
+        if source not in self.variables:
+            raise InputError(
+                f"no variable {source!r} (variables: {', '.join(sorted(self.variables))})",
+                path=self.path,
+            )
+        value = np.asarray(self.variables[source])
+        if value.dtype.kind not in "biuf" or value.squeeze().ndim != 1:
+            raise InputError(
+                f"variable {source!r} is {value.dtype} of shape {value.shape}, not a numeric vector",
+                path=self.path,
+            )
+        out = value.astype(np.float64).reshape(-1)
+        bad = np.flatnonzero(~np.isfinite(out))
+        if bad.size:
+            k = int(bad[0])
+            raise InputError(
+                f"variable {source!r}, {self.locate(k)}: {out[k]} is not finite", path=self.path
+            )
+        return out
+
+    def scale(self, text: str, role: str) -> float:
+        try:
+            return _finite_scale(float(text), text, role, self.path)
+        except ValueError:
+            pass
+        constants = self.constants()
+        if text not in constants:
+            raise InputError(
+                f"{role}: scale {text!r} is neither a number nor a scalar variable "
+                f"(scalars: {', '.join(sorted(constants)) or 'none'})",
+                path=self.path,
+            )
+        return _finite_scale(constants[text], text, role, self.path)
+
+    def constants(self) -> dict[str, float]:
+        """Every numeric variable holding one value (gains, drive constants) [their units]."""
+        return {
+            k: float(np.asarray(v).reshape(-1)[0])
+            for k, v in self.variables.items()
+            if np.asarray(v).dtype.kind in "biuf" and np.asarray(v).size == 1
+        }
+
+    def extra_metadata(self) -> dict[str, Any]:
+        return {"constants": self.constants()}
+
+
+def _finite_scale(value: float, text: str, role: str, path: Path) -> float:
+    if not math.isfinite(value):
+        raise InputError(f"{role}: scale {text!r} is not finite", path=path)
+    return value
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _delimiter(lines: list[str]) -> str | None:
+    """The delimiter that splits every sampled line into the same number of cells, preferring
+    the one splitting most; None (runs of whitespace) if no delimiter appears."""
+    best, best_count = None, 0
+    for d in _DELIMITERS:
+        counts = {line.count(d) for line in lines}
+        if len(counts) == 1 and (count := counts.pop()) > best_count:
+            best, best_count = d, count
+    if best is None:  # ragged: take the delimiter of the first line, let the rows report it
+        best = max(_DELIMITERS, key=lambda d: lines[0].count(d))
+        best = best if lines[0].count(best) else None
+    return best
