@@ -1,0 +1,78 @@
+"""`diffsim import`: a CSV, TXT or MAT log into a recording (.mcap), through a column mapping."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "import a CSV, TXT or MAT log into a recording (.mcap)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("src", metavar="SRC", help="the log: .csv, .txt (any delimiter) or .mat")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
+    parser.add_argument(
+        "--kind", required=True, help="trial kind: chirp, free_swing, step, closed_loop, ..."
+    )
+    parser.add_argument("--joint", default="rotary", help="rotary (rad, N m) or prismatic (m, N)")
+    parser.add_argument("--rate", type=float, metavar="HZ", help="sample rate, if no time column")
+    parser.add_argument(
+        "--skip-rows", type=int, default=0, metavar="N", help="lines to drop before any header"
+    )
+    parser.add_argument("--name", metavar="TRIAL", help="trial name (default: the file's stem)")
+    parser.add_argument(
+        "--channel",
+        action="append",
+        required=True,
+        metavar="ROLE=SOURCE[*SCALE][:UNIT]",
+        help="map a column (name or 0-based index) or MAT variable to a role, e.g. "
+        "torque=vir*gtau or position=0:deg; repeat for each channel",
+    )
+    parser.add_argument(
+        "--controller",
+        metavar="JSON",
+        help='the controller that produced the log, e.g. \'{"type": "cascade", "kp": 160.18}\'',
+    )
+    parser.add_argument("--force", action="store_true", help="replace OUT if it exists")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import warnings
+
+    from .._errors import InputError
+    from .._files import check_writable
+    from .._importers import import_log
+    from .._mcap import write_recording
+
+    check_writable(args.output, force=args.force)  # before any work
+    controller = None
+    if args.controller is not None:
+        try:
+            controller = json.loads(args.controller)
+        except ValueError as e:
+            raise InputError(f"--controller is not JSON: {e}") from None
+        if not isinstance(controller, dict):
+            raise InputError("--controller must be a JSON object, e.g. '{\"kp\": 1.0}'")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        recording = import_log(
+            args.src,
+            kind=args.kind,
+            joint=args.joint,
+            rate=args.rate,
+            skip_rows=args.skip_rows,
+            channels=args.channel,
+            name=args.name,
+            controller=controller,
+        )
+    for w in caught:  # one line each, without Python's file:line prefix
+        print(f"diffsim import: warning: {w.message}", file=sys.stderr)
+    write_recording(args.output, recording, force=args.force)
+    trial = recording.trials[0]
+    print(
+        f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
+        f"{trial.time.size} samples over {trial.duration:.6g} s, "
+        + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+    )
+    return 0
