@@ -198,10 +198,11 @@ def _records(data: bytes, path: Path) -> list:
     footers = [r for r in records if isinstance(r, Footer)]
     if len(footers) != 1:
         raise InputError("not a complete MCAP file (no footer: truncated?)", path=path)
-    # The reader checks the data-section CRC only if it meets a DataEnd record carrying one; a
-    # flipped opcode would make it skip that record, and the check, silently.
-    if not any(isinstance(r, DataEnd) and r.data_section_crc for r in records):
-        raise InputError("corrupt MCAP file: no data-section CRC to check", path=path)
+    # The reader checks the data-section CRC only when it meets the DataEnd record; a flipped
+    # opcode would make it skip that record, and the check, silently. (A CRC of 0 means "not
+    # computed", which other writers may do; diffsim's own files always carry one.)
+    if not any(isinstance(r, DataEnd) for r in records):
+        raise InputError("corrupt MCAP file: no DataEnd record", path=path)
     _check_summary_crc(data, footers[0], path)
     _check_framing(data, path)
     return records
