@@ -188,8 +188,8 @@ def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: i
     if bad.size:
         k = int(bad[0]) + 1
         raise InputError(
-            f"{source.describe(spec.source)}, {source.locate(k)}: time {time[k]!r} s does not "
-            f"strictly increase (previous sample: {time[k - 1]!r} s)",
+            f"{source.describe(spec.source)}, {source.locate(k)}: time {float(time[k])!r} s does not "
+            f"strictly increase (previous sample: {float(time[k - 1])!r} s)",
             path=source.path,
         )
     return time
@@ -242,6 +242,7 @@ class _TextSource:
             rows = rows[1:]
         if not rows:
             raise InputError("a header row but no data rows", path=path)
+        _check_rectangular(rows, path)
         self.lines = [n for n, _ in rows]
         self.rows = [cells for _, cells in rows]
         self.samples = len(rows)
@@ -387,6 +388,19 @@ def _finite_scale(value: float, text: str, role: str, path: Path) -> float:
     if not math.isfinite(value):
         raise InputError(f"{role}: scale {text!r} is not finite", path=path)
     return value
+
+
+def _check_rectangular(rows: list[tuple[int, list[str]]], path: Path) -> None:
+    # A preamble line that happens to parse as numbers (the pendulum's "90, 1000, 5") would
+    # otherwise become a silent first sample; its width gives it away.
+    first, width = rows[0][0], len(rows[0][1])
+    for n, cells in rows:
+        if len(cells) != width:
+            raise InputError(
+                f"line {n}: {len(cells)} column(s), but line {first} has {width} "
+                "(lines above the data to skip? --skip-rows)",
+                path=path,
+            )
 
 
 def _is_number(cell: str) -> bool:
