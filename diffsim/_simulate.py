@@ -47,7 +47,8 @@ class TrialInputs(eqx.Module):
 
     @property
     def time(self) -> Float[Array, " time"]:
-        return jnp.arange(self.reference.shape[-1]) * self.sample_period
+        n = self.reference.shape[-1]
+        return jnp.arange(n, dtype=self.reference.dtype) * self.sample_period
 
 
 def trial_inputs(
@@ -163,7 +164,7 @@ def simulate(
 
     carry = (plant, controller_state, delay_line)
     _, (position, velocity, measured, command) = jax.lax.scan(tick, carry, (per_tick, keys))
-    return Trajectory(inputs.time.astype(position.dtype), position, velocity, measured, command)
+    return Trajectory(inputs.time, position, velocity, measured, command)
 
 
 def _delay(line: Float[Array, " delay"], command):
