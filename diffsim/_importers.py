@@ -108,14 +108,16 @@ def import_log(
         DegreesWarning: a rotary position or reference taken as rad that looks like degrees.
     """
     path = Path(src)
-    specs = _check_arguments(kind, joint, rate, channels)
+    specs = _check_arguments(kind, joint, rate, skip_rows, channels)
     source = _open(path, skip_rows)
     values = {s.role: source.column(s.source) for s in specs}
     _check_lengths(values, specs, source)
     scales = {s.role: source.scale(s.scale, s.role) for s in specs if s.scale is not None}
     for s in specs:
         factor = 1.0 if s.unit is None else to_si(s.unit)[1]
-        values[s.role] = values[s.role] * scales.get(s.role, 1.0) * factor
+        with np.errstate(over="ignore"):  # checked just below, with the sample named
+            values[s.role] = values[s.role] * scales.get(s.role, 1.0) * factor
+        _check_finite(values[s.role], s, source)
     time_spec = next((s for s in specs if s.role == "time"), None)
     samples = values[specs[0].role].size
     time = _time(values.pop("time", None), time_spec, rate, source, samples)
@@ -136,13 +138,15 @@ def import_log(
     return Recording((Trial(name or path.stem, kind, joint, time, trial_channels, metadata),))
 
 
-def _check_arguments(kind, joint, rate, channels) -> list[ChannelSpec]:
+def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec]:
     if kind not in KINDS:
         raise InputError(f"unknown trial kind {kind!r} (known: {', '.join(KINDS)})")
     if joint not in JOINTS:
         raise InputError(f"unknown joint {joint!r} (known: {', '.join(JOINTS)})")
     if rate is not None and not (math.isfinite(rate) and rate > 0):
         raise InputError(f"the rate must be a positive number of Hz, got {rate}")
+    if skip_rows < 0:
+        raise InputError(f"the rows to skip must be 0 or more, got {skip_rows}")
     specs = [parse_channel(c, joint=joint) for c in channels]
     if not [s for s in specs if s.role != "time"]:
         raise InputError("no channels mapped: give at least one ROLE=SOURCE besides time")
@@ -177,6 +181,17 @@ def _check_lengths(values: dict[str, np.ndarray], specs: list[ChannelSpec], sour
             )
     if values[first.role].size < 2:
         raise InputError(f"{values[first.role].size} sample(s); a trial needs 2", path=source.path)
+
+
+def _check_finite(values: np.ndarray, spec: ChannelSpec, source) -> None:
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            f"{source.describe(spec.source)}, {source.locate(k)}: {spec.text} gives "
+            f"{values[k]} (overflow)",
+            path=source.path,
+        )
 
 
 def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: int) -> np.ndarray:

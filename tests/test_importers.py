@@ -249,3 +249,9 @@ def test_unknown_kind_and_joint(csv):
         path, kind="swing", channels=["time=0", "position=1"]
     )
     assert "unknown joint 'ball'" in _refused(path, joint="ball", channels=["time=0", "position=1"])
+
+
+def test_a_scale_that_overflows_is_refused(csv):
+    path = csv("0,1\n1,1e308\n")
+    message = _refused(path, channels=["time=0", "torque=1*1e10"])
+    assert message == f"{path}: column 1, line 2: torque=1*1e10 gives inf (overflow)"
