@@ -2,38 +2,67 @@
 
 The package never changes global JAX settings: enable float64 yourself
 (`jax.config.update("jax_enable_x64", True)`) for identification; the CLI does.
+
+Names are loaded on first use (PEP 562), so `import diffsim` and the CLI's file commands
+(`import`, `inspect`, `export`) do not pay for importing JAX.
 """
 
-from . import controllers as controllers
-from . import friction as friction
-from ._errors import InputError as InputError
-from ._errors import SimulationError as SimulationError
-from ._integrator import JointState as JointState
-from ._integrator import substep as substep
-from ._joint import Drive as Drive
-from ._joint import HardStops as HardStops
-from ._joint import Joint as Joint
-from ._joint import replace as replace
-from ._model import Model as Model
-from ._model import controller_from_spec as controller_from_spec
-from ._model import controller_spec as controller_spec
-from ._model import joint_from_parameters as joint_from_parameters
-from ._model import joint_parameters as joint_parameters
-from ._model import load_model as load_model
-from ._model import model_document as model_document
-from ._model import parse_model as parse_model
-from ._recording import Channel as Channel
-from ._recording import Recording as Recording
-from ._recording import Trial as Trial
-from ._sensor import Sensor as Sensor
-from ._simulate import Trajectory as Trajectory
-from ._simulate import TrialInputs as TrialInputs
-from ._simulate import simulate as simulate
-from ._simulate import trial_inputs as trial_inputs
-from ._trials import controller_from_trial as controller_from_trial
-from ._trials import free_swing as free_swing
-from ._trials import inputs_from_trial as inputs_from_trial
-from ._trials import position_chirp as position_chirp
-from ._trials import sine as sine
-from ._trials import step as step
-from ._trials import torque_chirp as torque_chirp
+import importlib
+
+_EXPORTS = {
+    "InputError": "._errors",
+    "SimulationError": "._errors",
+    "Channel": "._recording",
+    "Recording": "._recording",
+    "Trial": "._recording",
+    "read_recording": "._mcap",
+    "write_recording": "._mcap",
+    "import_log": "._importers",
+    "Drive": "._joint",
+    "HardStops": "._joint",
+    "Joint": "._joint",
+    "replace": "._joint",
+    "JointState": "._integrator",
+    "substep": "._integrator",
+    "Sensor": "._sensor",
+    "Trajectory": "._simulate",
+    "TrialInputs": "._simulate",
+    "simulate": "._simulate",
+    "trial_inputs": "._simulate",
+    "Model": "._model",
+    "controller_from_spec": "._model",
+    "controller_spec": "._model",
+    "joint_from_parameters": "._model",
+    "joint_parameters": "._model",
+    "load_model": "._model",
+    "model_document": "._model",
+    "parse_model": "._model",
+    "controller_from_trial": "._trials",
+    "free_swing": "._trials",
+    "inputs_from_trial": "._trials",
+    "position_chirp": "._trials",
+    "sine": "._trials",
+    "step": "._trials",
+    "torque_chirp": "._trials",
+    "synthetic_recording": "._synthetic",
+    "replay_recording": "._synthetic",
+    "controllers": ".controllers",
+    "friction": ".friction",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    try:
+        module_name = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'diffsim' has no attribute {name!r}") from None
+    module = importlib.import_module(module_name, __name__)
+    value = module if module_name.lstrip(".") == name else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

@@ -37,6 +37,10 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False
             yield f
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp makes the file 0600; give it the mode an ordinary open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
