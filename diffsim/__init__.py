@@ -46,6 +46,8 @@ _EXPORTS = {
     "torque_chirp": "._trials",
     "synthetic_recording": "._synthetic",
     "replay_recording": "._synthetic",
+    "simulate_batch": "._batch",
+    "batch_mesh": "._batch",
     "controllers": ".controllers",
     "friction": ".friction",
 }

@@ -1,0 +1,63 @@
+"""Batched simulation, sharded over every available device.
+
+The batch axis (parameter sets, gains or trials) is laid along a 1-D device mesh with
+`jax.sharding.NamedSharding`; XLA partitions the vmapped scan, so each device simulates its
+slice and nothing is gathered until the caller asks. On one device this is plain `vmap`. With
+`jax.distributed.initialize()` called first, `jax.devices()` spans every host and the same
+code shards across hosts.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ._simulate import simulate
+
+BATCH = "batch"
+
+
+def batch_mesh(devices=None) -> Mesh:
+    """A 1-D mesh named "batch" over `devices` (all of them by default)."""
+    devices = jax.devices() if devices is None else devices
+    return Mesh(np.asarray(devices), (BATCH,))
+
+
+def shard_batch(tree, mesh: Mesh):
+    """Place every leaf's leading axis along the mesh (it must divide evenly)."""
+    sharding = NamedSharding(mesh, PartitionSpec(BATCH))
+    size = mesh.devices.size
+    for leaf in jax.tree.leaves(tree):
+        if np.shape(leaf)[0] % size:
+            raise ValueError(f"batch of {np.shape(leaf)[0]} does not divide over {size} devices")
+    return jax.device_put(tree, sharding)
+
+
+@functools.partial(jax.jit, static_argnames=("substeps", "axes"))
+def _vmapped(joint, controller, inputs, substeps, axes):
+    run = lambda j, c, i: simulate(j, c, i, substeps=substeps)
+    return jax.vmap(run, in_axes=axes)(joint, controller, inputs)
+
+
+def simulate_batch(
+    joint, controller, inputs, *, substeps: int = 10, batched=(True, False, False), mesh=None
+):
+    """Simulate a batch, sharded over `mesh` (default: all devices).
+
+    Args:
+        joint, controller, inputs: as `simulate`; those flagged in `batched` carry a leading
+            batch axis on every leaf, the others are shared by the whole batch.
+        substeps: plant substeps per controller tick.
+        batched: which of (joint, controller, inputs) are batched.
+        mesh: the device mesh; `batch_mesh()` by default.
+
+    Returns:
+        A `Trajectory` whose leaves have the batch axis first, sharded like the inputs.
+    """
+    mesh = batch_mesh() if mesh is None else mesh
+    args = [shard_batch(a, mesh) if b else a for a, b in zip((joint, controller, inputs), batched)]
+    axes = tuple(0 if b else None for b in batched)
+    return _vmapped(*args, substeps, axes)
