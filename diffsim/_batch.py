@@ -58,6 +58,9 @@ def simulate_batch(
         A `Trajectory` whose leaves have the batch axis first, sharded like the inputs.
     """
     mesh = batch_mesh() if mesh is None else mesh
-    args = [shard_batch(a, mesh) if b else a for a, b in zip((joint, controller, inputs), batched)]
+    args = [
+        shard_batch(a, mesh) if b else a
+        for a, b in zip((joint, controller, inputs), batched, strict=True)
+    ]
     axes = tuple(0 if b else None for b in batched)
     return _vmapped(*args, substeps, axes)
