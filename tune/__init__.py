@@ -1,0 +1,37 @@
+"""tune: impedance gains a clinician can trust.
+
+Passivity (Colgate and Schenkel) and coupled stability (Elery Appendix B) of sampled PD laws,
+and gain tuning by projected gradient through `diffsim.simulate`, robust over a posterior.
+"""
+
+from ._objectives import STRUCTURES as STRUCTURES
+from ._objectives import Task as Task
+from ._objectives import build_controller as build_controller
+from ._objectives import controller_gains as controller_gains
+from ._objectives import default_reference as default_reference
+from ._objectives import evaluate as evaluate
+from ._objectives import gain_unit as gain_unit
+from ._objectives import impedance_chirp as impedance_chirp
+from ._objectives import rendered_impedance as rendered_impedance
+from ._optimise import HUMAN_STIFFNESS as HUMAN_STIFFNESS
+from ._optimise import TunedGains as TunedGains
+from ._optimise import batch_joints as batch_joints
+from ._optimise import default_baseline as default_baseline
+from ._optimise import gains_document as gains_document
+from ._optimise import project_halfspace_box as project_halfspace_box
+from ._optimise import tune as tune
+from ._optimise import verify as verify
+from ._passivity import is_passive as is_passive
+from ._passivity import passivity_limit as passivity_limit
+from ._passivity import passivity_margin as passivity_margin
+from ._passivity import pd_law as pd_law
+from ._passivity import required_damping as required_damping
+from ._regions_plot import regions_figure as regions_figure
+from ._regions_plot import stability_boundary as stability_boundary
+from ._stability import characteristic_polynomial as characteristic_polynomial
+from ._stability import closed_loop_poles as closed_loop_poles
+from ._stability import discrete_plant as discrete_plant
+from ._stability import margins as margins
+from ._stability import spectral_radius as spectral_radius
+from ._stability import stability_limit as stability_limit
+from ._stability import stability_region as stability_region

@@ -141,6 +141,12 @@ def stability_limit(
     return jnp.where(first == 0, 0.0, jnp.where(never, jnp.inf, lo))
 
 
+_jit_radius = jax.jit(spectral_radius, static_argnames=("sample_period", "delay_samples"))
+stability_limit = jax.jit(
+    stability_limit, static_argnames=("sample_period", "delay_samples", "iterations")
+)
+
+
 def stability_region(
     kp: Float[Array, " nkp"],
     kd: Float[Array, " nkd"],
@@ -186,17 +192,15 @@ def margins(
     gain_margin: the factor on both gains (K_p, K_d) at which the loop goes unstable, from
         the exact root test by bisection (inf if none up to 1e6; < 1 means unstable now).
     gain_margin_db: 20 log10 of it.
-    phase_margin_deg: 180 deg + arg L at the lowest gain crossover |L| = 1 (from a dense
-        frequency grid; None if |L| never crosses 1).
+    phase_margin_deg: the smallest |180 deg + arg L| over the gain crossovers |L| = 1 (from a
+        dense frequency grid; None if |L| never crosses 1).
     """
     common = dict(
         human_stiffness=human_stiffness, human_damping=human_damping, delay_samples=delay_samples
     )
 
     def radius(scale):
-        return float(
-            spectral_radius(scale * kp, scale * kd, inertia, damping, sample_period, **common)
-        )
+        return float(_jit_radius(scale * kp, scale * kd, inertia, damping, sample_period, **common))
 
     rho = radius(1.0)
     gm = _gain_margin(radius)
@@ -236,9 +240,9 @@ def _phase_margin(kp, kd, inertia, damping, T, human_stiffness, human_damping, d
     crossings = np.nonzero(np.diff(np.sign(gain - 1.0)))[0]
     if crossings.size == 0:
         return None
-    i = crossings[0]
-    # Interpolate the crossover in log-gain between the two grid points that bracket it.
+    # Interpolate each crossover in log-gain between the two grid points that bracket it.
+    i = crossings
     t = -np.log(gain[i]) / (np.log(gain[i + 1]) - np.log(gain[i]))
     phase = np.unwrap(np.angle(loop))
     at = phase[i] + t * (phase[i + 1] - phase[i])
-    return float(np.degrees(np.angle(np.exp(1j * (at + np.pi)))))
+    return float(np.min(np.abs(np.degrees(np.angle(np.exp(1j * (at + np.pi)))))))

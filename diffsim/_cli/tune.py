@@ -1,0 +1,201 @@
+"""`diffsim tune`: gains by gradient through the simulator, inside the passive and stable set."""
+
+from __future__ import annotations
+
+import argparse
+
+from .passivity import floats
+
+HELP = "tune PD / feed-forward / admittance gains through the simulator (passive, stable, robust)"
+
+STRUCTURES = ("pd", "friction_feedforward", "admittance")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", metavar="MODEL.json")
+    parser.add_argument("--rate", type=float, help="controller rate [Hz] (default: the model's)")
+    parser.add_argument("--task", required=True, choices=("track", "impedance"))
+    parser.add_argument("-o", "--output", required=True, metavar="GAINS.json")
+    parser.add_argument("--force", action="store_true", help="replace an existing output")
+    parser.add_argument(
+        "--reference", metavar="REC.mcap", help="track its reference (or position) channel"
+    )
+    parser.add_argument("--trial", help="which trial of --reference (default: the first)")
+    parser.add_argument("--posterior", metavar="SAMPLES.npz", help="parameter samples: robust")
+    parser.add_argument(
+        "--margin",
+        type=float,
+        help="passivity margin delta [N m s/rad] (default: 10 %% of the damping)",
+    )
+    parser.add_argument(
+        "--controller", choices=STRUCTURES, help="structure (default: the model's, else pd)"
+    )
+    parser.add_argument("--target-stiffness", type=float, help="impedance k* [N m/rad]")
+    parser.add_argument("--target-damping", type=float, help="impedance c* [N m s/rad]")
+    parser.add_argument("--torque-limit", type=float, help="largest |command| [N m]")
+    parser.add_argument("--velocity-limit", type=float, help="largest |velocity| [rad/s]")
+    parser.add_argument(
+        "--human-stiffness", type=floats, default=[100.0, 1000.0, 10000.0], metavar="K1,K2,..."
+    )
+    parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
+    parser.add_argument("--duration", type=float, default=2.0, help="default trial length [s]")
+    parser.add_argument("--amplitude", type=float, help="chirp amplitude [rad] or [N m]")
+    parser.add_argument("--maxiter", type=int, default=60, help="optimiser iterations")
+    parser.add_argument("--substeps", type=int, default=5, help="plant substeps per tick")
+
+
+def run(args: argparse.Namespace) -> int:
+    import math
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from .._errors import InputError
+    from .._files import check_writable, write_json
+    from .._model import load_model
+
+    check_writable(args.output, force=args.force)
+    model = load_model(args.model)
+    rate = args.rate or model.sample_rate
+    if rate is None or not rate > 0 or not math.isfinite(rate):
+        raise InputError(f"--rate must be a positive number of Hz (got {rate})", path=args.model)
+    for name in ("margin", "target_stiffness", "target_damping", "amplitude"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"--{name.replace('_', '-')} {value} must be a finite number >= 0")
+    if args.duration <= 0 or args.maxiter < 1 or args.substeps < 1:
+        raise InputError("--duration, --maxiter and --substeps must be positive")
+
+    import tune
+    from tune._posterior import load_posterior
+
+    joint = model.joint
+    structure, baseline = _structure(args, model)
+    task = _task(args, joint, rate)
+    samples = names = None
+    if args.posterior:
+        samples, names = load_posterior(args.posterior)
+    margin = 0.1 * float(joint.total_damping) if args.margin is None else args.margin
+    result = tune.tune(
+        joint,
+        task,
+        structure=structure,
+        baseline=baseline,
+        samples=samples,
+        names=names,
+        margin=margin,
+        human_stiffness=args.human_stiffness,
+        human_damping=args.human_damping,
+        maxiter=args.maxiter,
+    )
+    document = tune.gains_document(
+        result,
+        extra={
+            "model": str(args.model),
+            "posterior": args.posterior,
+            "reference": args.reference,
+            "targets": {"stiffness": task.target_stiffness, "damping": task.target_damping}
+            if task.kind == "impedance"
+            else None,
+        },
+    )
+    write_json(args.output, document, force=args.force)
+    _print(result, args.output)
+    return 0
+
+
+def _structure(args, model):
+    """The structure to tune and the model's gains as the baseline when they match."""
+    from tune import controller_gains
+
+    gains, structure = None, None
+    if model.controller is not None:
+        try:
+            structure, gains = controller_gains(model.controller)
+        except ValueError:
+            pass
+    wanted = args.controller or structure or "pd"
+    return wanted, gains if wanted == structure else None
+
+
+def _task(args, joint, rate):
+    import math
+
+    import tune
+
+    limits = {
+        "torque_limit": args.torque_limit
+        if args.torque_limit is not None
+        else float(joint.drive.torque_limit),
+        "velocity_limit": math.inf if args.velocity_limit is None else args.velocity_limit,
+        "substeps": args.substeps,
+    }
+    b, period = float(joint.total_damping), 1.0 / rate
+    if args.task == "track":
+        if args.reference:
+            inputs = _reference(args.reference, args.trial, rate)
+        else:
+            amplitude = 0.3 if args.amplitude is None else args.amplitude
+            inputs = tune.default_reference(rate, duration=args.duration, amplitude=amplitude)
+        return tune.Task(inputs, "track", **limits)
+    # Defaults inside the passive set: a quarter of the passive stiffness, 1.25 b.
+    k_star = args.target_stiffness or 0.25 * 2 * b / period
+    c_star = args.target_damping or 1.25 * b
+    if not (k_star > 0 and c_star > 0):
+        from .._errors import InputError
+
+        raise InputError("--target-stiffness and --target-damping must be > 0")
+    amplitude = 0.1 * k_star if args.amplitude is None else args.amplitude
+    inputs = tune.impedance_chirp(rate, amplitude, duration=args.duration)
+    return tune.Task(inputs, "impedance", k_star, c_star, **limits)
+
+
+def _reference(path, trial_name, rate):
+    """The reference (else position) channel of a recorded trial, resampled to `rate`."""
+    import numpy as np
+
+    from .._errors import InputError
+    from .._mcap import read_recording
+    from .._simulate import trial_inputs
+
+    recording = read_recording(path)
+    trials = [t for t in recording.trials if trial_name in (None, t.name)]
+    if not trials:
+        raise InputError(f"no trial named {trial_name!r}", path=path)
+    trial = trials[0]
+    role = next((r for r in ("reference", "position") if r in trial.channels), None)
+    if role is None:
+        raise InputError(
+            f"trial {trial.name!r} has no 'reference' or 'position' channel", path=path
+        )
+    values = np.asarray(trial[role], dtype=float)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            f"trial {trial.name!r}, channel {role!r}, sample {k}: {values[k]}", path=path
+        )
+    time = np.asarray(trial.time, dtype=float)
+    grid = time[0] + np.arange(int(np.floor((time[-1] - time[0]) * rate)) + 1) / rate
+    if grid.size < 2:
+        raise InputError(f"trial {trial.name!r} is too short to track", path=path)
+    reference = np.interp(grid, time, values)
+    return trial_inputs(1.0 / rate, reference=reference, initial_position=float(reference[0]))
+
+
+def _print(result, output) -> None:
+    unit = {n: result.gains[n] for n in result.gains}
+    print(f"tuned {result.structure} gains for task {result.task} -> {output}")
+    for name, value in unit.items():
+        print(f"  {name:22s} {value:12.6g}   (baseline {result.baseline[name]:.6g})")
+    p, q = result.performance, result.baseline_performance
+    print(
+        f"objective {p['objective']:.6g} (baseline {q['objective']:.6g}); rmse {p['rmse']:.6g} (baseline {q['rmse']:.6g})"
+    )
+    for name, c in result.constraints.items():
+        print(f"  {name:22s} margin {c['margin']:.6g}  {'ok' if c['ok'] else 'VIOLATED'}")
+    if result.robust:
+        r = result.robust
+        print(
+            f"robust: {r['samples']} samples, all constraints hold for {100 * r['fraction_all']:.2f} %"
+        )

@@ -1,0 +1,466 @@
+"""tune(joint, task) -> TunedGains: gains by projected gradient through `diffsim.simulate`.
+
+The optimiser works on gains divided by their upper bounds (so every coordinate is of order
+one) and minimises the task's objective over the passivity polyhedron
+
+    K_p (T/2 + T_d) + K_d <= b - delta,   lower <= gains <= upper
+
+(K_d >= 0, so |K_d| = K_d and the set is one half-space cut by a box) with jaxopt's
+`ProjectedGradient` (FISTA with backtracking). The projection onto half-space ∩ box is in
+closed form: x* = clip(x - lambda a, lower, upper) with lambda >= 0 the root, found by
+bisection, of a . x*(lambda) = c (a monotone piecewise-linear function). Coupled stability for
+each human stiffness and the torque and velocity limits are smooth penalties; all of them are
+checked afterwards with the exact root test and a fresh simulation.
+
+With parameter samples (a posterior) the objective is the mean over the samples (`vmap`),
+the passivity constraint uses the (1 - fraction) quantile of the damping, so it holds for at
+least `fraction` of the samples, and the verification reports, per constraint, the
+fraction of samples that satisfy it and which did not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import jaxopt
+import numpy as np
+from jaxtyping import Array, Float
+
+import diffsim
+
+from . import _objectives as O
+from ._passivity import passivity_margin
+from ._stability import margins as stability_margins
+from ._stability import spectral_radius
+
+HUMAN_STIFFNESS = (100.0, 1000.0, 10000.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class TunedGains:
+    """What `tune` found and how it checked it (plain floats, JSON-ready via `gains_document`).
+
+    gains, baseline: name -> value [SI]; performance, baseline_performance: the task's metrics
+    (mean over samples when robust); constraints: every constraint's margin and verdict;
+    robust: sample counts, fractions and violating sample indices (None without samples);
+    history: objective per iteration; traces: before/after trajectories for the report.
+    """
+
+    structure: str
+    task: str
+    sample_period: float
+    kind: str
+    gains: dict[str, float]
+    baseline: dict[str, float]
+    performance: dict[str, float]
+    baseline_performance: dict[str, float]
+    constraints: dict[str, Any]
+    robust: dict[str, Any] | None
+    optimiser: dict[str, Any]
+    traces: dict[str, list[float]]
+
+
+def batch_joints(
+    joint: diffsim.Joint, samples: Float[Array, "n p"], names: Sequence[str]
+) -> diffsim.Joint:
+    """A `Joint` whose leaves carry a leading sample axis: `joint` with `names` set per row."""
+    samples = jnp.asarray(samples)
+    return jax.vmap(lambda row: diffsim.replace(joint, **dict(zip(names, row, strict=True))))(
+        samples
+    )
+
+
+def default_bounds(
+    structure: str, joint: diffsim.Joint, task: O.Task, damping: float
+) -> dict[str, tuple[float, float]]:
+    """Gain boxes: K_p up to the passive limit, K_d up to b, K_f up to twice the friction,
+    admittance terms within a decade of the targets."""
+    period = task.inputs.sample_period
+    delay = joint.drive.delay * period
+    friction = float(joint.coulomb + joint.reflected_coulomb) + float(joint.static)
+    k_star = task.target_stiffness or 2 * damping / period / 4
+    c_star = task.target_damping or damping
+    box = {
+        "kp": (0.0, 2 * damping / (period + 2 * delay)),
+        "kd": (0.0, damping),
+        "kf": (0.0, max(2 * friction, 1e-6)),
+        "admittance_stiffness": (0.1 * k_star, 10 * k_star),
+        "admittance_damping": (0.1 * c_star, 10 * c_star),
+    }
+    return {name: box[name] for name in O.STRUCTURES[structure]}
+
+
+def project_halfspace_box(x, a, c, lower, upper, iterations: int = 60):
+    """Euclidean projection of x onto {a . y <= c} ∩ [lower, upper] (a >= 0), in closed form
+    up to a bisection on the multiplier; returns a point that satisfies a . y <= c."""
+    inside = jnp.clip(x, lower, upper)
+
+    def at(lam):
+        return jnp.clip(x - lam * a, lower, upper)
+
+    # At lam_max every coordinate with a > 0 is at its lower bound: the most a . y can drop.
+    lam_max = jnp.max(jnp.where(a > 0, (x - lower) / jnp.where(a > 0, a, 1.0), 0.0)) + 1.0
+
+    def bisect(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        feasible = a @ at(mid) <= c
+        return jnp.where(feasible, lo, mid), jnp.where(feasible, mid, hi)
+
+    _, hi = jax.lax.fori_loop(0, iterations, bisect, (jnp.zeros(()), lam_max))
+    return jnp.where(a @ inside <= c, inside, at(hi))
+
+
+def tune(
+    joint: diffsim.Joint,
+    task: O.Task,
+    *,
+    structure: str = "pd",
+    baseline: Mapping[str, float] | None = None,
+    samples: Float[Array, "n p"] | None = None,
+    names: Sequence[str] | None = None,
+    margin: float = 0.0,
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
+    human_damping: float = 0.0,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    fraction: float = 0.99,
+    maxiter: int = 60,
+    stability_weight: float = 1e3,
+) -> TunedGains:
+    """Tune a controller's gains for a task.
+
+    Args:
+        joint: the identified (nominal) plant.
+        task: the trial and targets (`tune.Task`).
+        structure: "pd", "friction_feedforward" or "admittance" (an admittance over a PD).
+        baseline: the gains to start from and compare with (defaults: see `default_baseline`).
+        samples, names: parameter samples [n, p] (a posterior) and their parameter names:
+            the robust path. The objective is their mean; constraints hold for `fraction`.
+        margin: passivity margin delta [N m s/rad]: K_p (T/2 + T_d) + K_d <= b - delta.
+        human_stiffness: K_h [N m/rad] the coupled loop must be stable against.
+        human_damping: B_h [N m s/rad] of the human model (0: a pure spring, the worst case).
+        bounds: name -> (lower, upper) overriding `default_bounds`.
+        fraction: share of samples the constraints must hold for.
+        maxiter: projected-gradient iterations.
+        stability_weight: weight of the penalty on log|z|_max > 0.
+
+    Raises:
+        diffsim.InputError: no gains are passive with this damping and margin.
+    """
+    names = tuple(O.STRUCTURES[structure])
+    period = task.inputs.sample_period
+    delay_samples = joint.drive.delay
+    delay = delay_samples * period
+    if structure == "admittance" and task.kind != "impedance":
+        raise diffsim.InputError("the admittance controller is tuned for --task impedance only")
+    joints, damping = _joints_and_damping(joint, samples, names_of(samples, names), fraction)
+    if not damping - margin > 0:
+        raise diffsim.InputError(
+            f"parameter 'damping': b = {damping:.6g} leaves no passive gains with margin {margin}"
+        )
+    box = default_bounds(structure, joint, task, damping - margin)
+    box.update(bounds or {})
+    lower = np.array([box[n][0] for n in names])
+    upper = np.array([box[n][1] for n in names])
+    scale = np.where(upper > 0, upper, 1.0)
+    a = np.zeros(len(names))
+    a[names.index("kp")] = (period / 2 + delay) * scale[names.index("kp")]
+    a[names.index("kd")] = scale[names.index("kd")]
+    # A hair inside, so rounding never leaves the tuned point on the wrong side.
+    c = (damping - margin) * (1 - 1e-9)
+    start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
+
+    def gains_of(x):
+        return dict(zip(names, x * scale, strict=True))
+
+    def evaluate_all(x, which):
+        controller = O.build_controller(structure, gains_of(x))
+        terms = jax.vmap(lambda j: O.evaluate(j, controller, task))(which)
+        return terms
+
+    def stability_penalty(x):
+        g = gains_of(x)
+
+        def rho(j, kh):
+            return spectral_radius(
+                g["kp"],
+                g["kd"],
+                j.total_inertia,
+                j.total_damping,
+                period,
+                human_stiffness=kh,
+                human_damping=human_damping,
+                delay_samples=delay_samples,
+            )
+
+        radii = jax.vmap(lambda j: jax.vmap(lambda kh: rho(j, kh))(jnp.asarray(human_stiffness)))(
+            joints
+        )
+        return stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
+
+    x_start = np.array([start[n] for n in names]) / scale
+    lo_s, hi_s, a_j = jnp.asarray(lower / scale), jnp.asarray(upper / scale), jnp.asarray(a)
+    projection = jax.jit(lambda x, _: project_halfspace_box(x, a_j, c, lo_s, hi_s))
+    x0 = projection(jnp.asarray(x_start), None)
+    # Normalise by the start's objective so the line search starts at the right scale.
+    reference = float(jnp.mean(evaluate_all(x0, joints)["objective"])) or 1.0
+
+    def fun(x):
+        return (jnp.mean(evaluate_all(x, joints)["objective"]) + stability_penalty(x)) / reference
+
+    solver = jaxopt.ProjectedGradient(fun=fun, projection=projection, maxiter=maxiter, tol=1e-7)
+    x, state = solver.run(x0, hyperparams_proj=None)
+    tuned = {n: float(v) for n, v in gains_of(np.asarray(x)).items()}
+    report = verify(
+        joint,
+        joints if samples is not None else None,
+        task,
+        structure,
+        tuned,
+        margin=margin,
+        human_stiffness=human_stiffness,
+        human_damping=human_damping,
+    )
+    base_report = verify(
+        joint,
+        joints if samples is not None else None,
+        task,
+        structure,
+        start,
+        margin=margin,
+        human_stiffness=human_stiffness,
+        human_damping=human_damping,
+    )
+    return TunedGains(
+        structure=structure,
+        task=task.kind,
+        sample_period=period,
+        kind=joint.kind,
+        gains=tuned,
+        baseline={n: float(start[n]) for n in names},
+        performance=report["performance"],
+        baseline_performance=base_report["performance"],
+        constraints=report["constraints"],
+        robust=report["robust"],
+        optimiser={
+            "method": "jaxopt.ProjectedGradient",
+            "iterations": int(state.iter_num),
+            "error": float(state.error),
+            "objective_scale": reference,
+            "passivity_damping_used": damping,
+            "bounds": {n: list(box[n]) for n in names},
+        },
+        traces=_traces(joint, task, structure, start, tuned),
+    )
+
+
+def names_of(samples, names):
+    if samples is None:
+        return None
+    if names is None or len(names) != np.shape(samples)[1]:
+        raise ValueError("samples [n, p] need p parameter names")
+    return tuple(names)
+
+
+def _joints_and_damping(joint, samples, names, fraction):
+    if samples is None:
+        joints = jax.tree.map(lambda leaf: jnp.asarray(leaf)[None], joint)
+        return joints, float(joint.total_damping)
+    joints = batch_joints(joint, samples, names)
+    b = np.asarray(joints.total_damping)
+    # The (1 - fraction) quantile from below: at least `fraction` of samples have b >= it.
+    return joints, float(np.quantile(b, 1.0 - fraction, method="lower"))
+
+
+def default_baseline(structure: str, joint: diffsim.Joint, task: O.Task) -> dict[str, float]:
+    """A hand-tuned starting point: for `track` half the passive stiffness and no damping or
+    feed-forward; for `impedance` the targets set directly as gains (Elery's open-loop
+    impedance), ignoring the joint's own damping."""
+    period = task.inputs.sample_period
+    b = float(joint.total_damping)
+    if task.kind == "track":
+        gains = {"kp": 0.5 * 2 * b / period, "kd": 0.0, "kf": 0.0}
+    else:
+        gains = {"kp": task.target_stiffness, "kd": task.target_damping, "kf": 0.0}
+        if structure == "admittance":
+            gains = {
+                "admittance_stiffness": task.target_stiffness,
+                "admittance_damping": task.target_damping,
+                "kp": 0.5 * 2 * b / period,
+                "kd": 0.0,
+            }
+    return {n: gains[n] for n in O.STRUCTURES[structure]}
+
+
+def verify(
+    joint: diffsim.Joint,
+    joints: diffsim.Joint | None,
+    task: O.Task,
+    structure: str,
+    gains: Mapping[str, float],
+    *,
+    margin: float = 0.0,
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
+    human_damping: float = 0.0,
+) -> dict[str, Any]:
+    """Check gains in a fresh simulation and with the exact root test.
+
+    Returns {"performance": metrics of the nominal joint (and `mean_objective` over samples),
+    "constraints": name -> {margin, unit, ok}, "robust": per-constraint fractions and
+    violating sample indices, or None}.
+    """
+    period = task.inputs.sample_period
+    delay_samples = joint.drive.delay
+    controller = O.build_controller(structure, {k: jnp.asarray(v) for k, v in gains.items()})
+    nominal = {k: float(v) for k, v in O.evaluate(joint, controller, task).items()}
+    kp, kd = gains["kp"], gains["kd"]
+    b = float(joint.total_damping)
+    passive = float(passivity_margin(kp, kd, b, period, delay=delay_samples * period))
+    constraints: dict[str, Any] = {
+        "passivity": {
+            "margin": passive - margin,
+            "unit": O.gain_unit("kd", joint.kind),
+            "ok": passive - margin >= 0,
+            "required_margin": margin,
+        }
+    }
+    for kh in human_stiffness:
+        m = stability_margins(
+            kp,
+            kd,
+            float(joint.total_inertia),
+            b,
+            period,
+            human_stiffness=kh,
+            human_damping=human_damping,
+            delay_samples=delay_samples,
+        )
+        constraints[f"stability_kh_{kh:g}"] = {
+            "human_stiffness": kh,
+            "margin": 1.0 - m["spectral_radius"],
+            "unit": "1 - |z|max",
+            "ok": m["spectral_radius"] < 1.0,
+            **m,
+        }
+    for name, peak, limit in (
+        ("torque_limit", nominal["peak_torque"], task.torque_limit),
+        ("velocity_limit", nominal["peak_velocity"], task.velocity_limit),
+    ):
+        if math.isfinite(limit):
+            constraints[name] = {"margin": limit - peak, "peak": peak, "ok": peak <= limit}
+    for name, bound in _bound_checks(gains).items():
+        constraints[name] = bound
+    robust = None
+    if joints is not None:
+        robust = _robust_check(
+            joints, controller, task, gains, margin, human_stiffness, human_damping
+        )
+        nominal["mean_objective"] = robust.pop("mean_objective")
+        nominal["mean_cost"] = robust.pop("mean_cost")
+    return {"performance": nominal, "constraints": constraints, "robust": robust}
+
+
+def _bound_checks(gains):
+    return {
+        f"bound_{n}": {"margin": float(v), "ok": v >= 0}
+        for n, v in gains.items()
+        if n in ("kp", "kd", "kf")
+    }
+
+
+def _robust_check(joints, controller, task, gains, margin, human_stiffness, human_damping):
+    period = task.inputs.sample_period
+    delay_samples = joints.drive.delay
+    terms = jax.vmap(lambda j: O.evaluate(j, controller, task))(joints)
+    b = np.asarray(joints.total_damping)
+    ok = {
+        "passivity": np.asarray(
+            passivity_margin(gains["kp"], gains["kd"], b, period, delay=delay_samples * period)
+        )
+        >= margin
+    }
+
+    def rho(j, kh):
+        return spectral_radius(
+            gains["kp"],
+            gains["kd"],
+            j.total_inertia,
+            j.total_damping,
+            period,
+            human_stiffness=kh,
+            human_damping=human_damping,
+            delay_samples=delay_samples,
+        )
+
+    for kh in human_stiffness:
+        ok[f"stability_kh_{kh:g}"] = np.asarray(jax.vmap(lambda j, kh=kh: rho(j, kh))(joints)) < 1
+    if math.isfinite(task.torque_limit):
+        ok["torque_limit"] = np.asarray(terms["peak_torque"]) <= task.torque_limit
+    if math.isfinite(task.velocity_limit):
+        ok["velocity_limit"] = np.asarray(terms["peak_velocity"]) <= task.velocity_limit
+    every = np.all(np.stack(list(ok.values())), axis=0)
+    return {
+        "samples": int(b.shape[0]),
+        "fraction_all": float(np.mean(every)),
+        "fractions": {k: float(np.mean(v)) for k, v in ok.items()},
+        "violations": {k: np.nonzero(~v)[0].tolist()[:1000] for k, v in ok.items()},
+        "mean_objective": float(np.mean(terms["objective"])),
+        "mean_cost": float(np.mean(terms["cost"])),
+    }
+
+
+def _traces(joint, task, structure, baseline, tuned, points: int = 400) -> dict[str, list[float]]:
+    """Before/after trajectories, thinned to about `points` samples, for the report."""
+    out: dict[str, list[float]] = {}
+    n = task.inputs.reference.shape[0]
+    every = max(1, n // points)
+    out["time"] = np.asarray(task.inputs.time)[::every].tolist()
+    key = "reference" if task.kind == "track" else "external"
+    out[key] = np.asarray(getattr(task.inputs, key))[::every].tolist()
+    for label, gains in (("baseline", baseline), ("tuned", tuned)):
+        controller = O.build_controller(structure, {k: jnp.asarray(v) for k, v in gains.items()})
+        trajectory = O.trajectory(joint, controller, task)
+        out[f"position_{label}"] = np.asarray(trajectory.position)[::every].tolist()
+        out[f"command_{label}"] = np.asarray(trajectory.command)[::every].tolist()
+    return out
+
+
+def gains_document(result: TunedGains, *, extra: Mapping[str, Any] | None = None) -> dict:
+    """The GAINS.json document (version 1) of a tuning result."""
+    unit = {n: O.gain_unit(n, result.kind) for n in result.gains}
+    doc = {
+        "version": 1,
+        "controller": result.structure,
+        "task": result.task,
+        "sample_rate": 1.0 / result.sample_period,
+        "gains": {n: {"value": v, "unit": unit[n]} for n, v in result.gains.items()},
+        "baseline": {n: {"value": v, "unit": unit[n]} for n, v in result.baseline.items()},
+        "constraints": result.constraints,
+        "performance": result.performance,
+        "baseline_performance": result.baseline_performance,
+        "robust": result.robust,
+        "optimiser": result.optimiser,
+        "traces": result.traces,
+    }
+    doc.update(extra or {})
+    return _jsonable(doc)
+
+
+def _jsonable(value):
+    """Plain JSON types; non-finite floats become None (JSON has no inf)."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value

@@ -1,0 +1,78 @@
+"""Parameter samples (a posterior) from an .npz file, validated, as [n, p] and p names.
+
+Two layouts are read:
+
+- `samples` [n, p] with `names` [p] (strings), as an MCMC run would save its chain;
+- one array [n] per parameter, keyed by the parameter's name (`damping`, `inertia`, ...).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import diffsim
+from diffsim._model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
+
+
+def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.asarray(data[k]) for k in data.files}
+    except FileNotFoundError:
+        raise diffsim.InputError("no such file", path=path) from None
+    except (OSError, ValueError) as e:
+        raise diffsim.InputError(f"not a readable .npz file ({e})", path=path) from None
+    if "samples" in arrays:
+        samples = arrays["samples"]
+        names = tuple(str(n) for n in np.atleast_1d(arrays.get("names", np.array([]))))
+        if samples.ndim != 2 or samples.shape[1] != len(names):
+            raise diffsim.InputError(
+                f"'samples' must be [n, p] with p = len('names') = {len(names)}, got shape "
+                f"{samples.shape}",
+                path=path,
+            )
+    else:
+        names = tuple(k for k in arrays if k in PARAMETER_NAMES)
+        if not names:
+            raise diffsim.InputError(
+                "holds neither 'samples' + 'names' nor arrays named after parameters", path=path
+            )
+        lengths = {arrays[n].shape for n in names}
+        if len(lengths) != 1 or len(next(iter(lengths))) != 1:
+            raise diffsim.InputError(
+                f"parameter arrays must be 1-D of one length, got {lengths}", path=path
+            )
+        samples = np.stack([arrays[n] for n in names], axis=1)
+    return _checked(samples, names, path), names
+
+
+def _checked(samples, names, path) -> np.ndarray:
+    if samples.shape[0] < 1:
+        raise diffsim.InputError("holds no samples", path=path)
+    try:
+        samples = samples.astype(np.float64)
+    except (TypeError, ValueError):
+        raise diffsim.InputError(
+            f"samples of dtype {samples.dtype} are not numbers", path=path
+        ) from None
+    for j, name in enumerate(names):
+        if name not in PARAMETER_NAMES:
+            raise diffsim.InputError(f"unknown parameter {name!r}", path=path)
+        if name == "delay":
+            raise diffsim.InputError("parameter 'delay' cannot vary across samples", path=path)
+        column = samples[:, j]
+        bad = ~np.isfinite(column)
+        if name in _POSITIVE:
+            bad |= ~(column > 0)
+        elif name in _NONNEGATIVE:
+            bad |= column < 0
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise diffsim.InputError(
+                f"parameter {name!r}, sample {k}: value {column[k]} is not physical", path=path
+            )
+    return samples

@@ -1,0 +1,114 @@
+"""regions_figure: the passive and stable (K_p, K_d) regions, with the chosen gains marked.
+
+Passive gains lie below the line K_p (T/2 + T_d) + |K_d| = b - delta; for each human stiffness
+K_h the stable gains lie left of the curve K_p,max(K_d) from the exact root test (as in
+Elery Appendix B, where the plot has K_p on one axis and K_d on the other).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._stability import stability_limit
+
+
+def stability_boundary(
+    kd: np.ndarray,
+    inertia: float,
+    damping: float,
+    sample_period: float,
+    *,
+    human_stiffness: float,
+    human_damping: float = 0.0,
+    delay_samples: int = 0,
+) -> np.ndarray:
+    """K_p,max [N m/rad] at each K_d [N m s/rad] (vmap of `stability_limit`)."""
+    limit = jax.vmap(
+        lambda d: stability_limit(
+            d,
+            inertia,
+            damping,
+            sample_period,
+            human_stiffness=human_stiffness,
+            human_damping=human_damping,
+            delay_samples=delay_samples,
+        )
+    )
+    return np.asarray(limit(jnp.asarray(kd)))
+
+
+def regions_figure(
+    inertia: float,
+    damping: float,
+    sample_period: float,
+    *,
+    kp: float | None = None,
+    kd: float | None = None,
+    human_stiffness: Sequence[float] = (100.0, 1000.0, 10000.0),
+    human_damping: float = 0.0,
+    delay_samples: int = 0,
+    margin: float = 0.0,
+    kd_max: float | None = None,
+    title: str | None = None,
+):
+    """A matplotlib Figure of the passive region and the stable regions for each K_h.
+
+    Args:
+        inertia [kg m^2], damping b [N m s/rad], sample_period T [s]: the joint and its loop.
+        kp, kd: gains to mark (optional).
+        human_stiffness: K_h [N m/rad] values, one boundary each.
+        margin: passivity margin delta drawn as a second, dashed line.
+        kd_max: top of the K_d axis (default: a few times b and the marked K_d).
+    """
+    from matplotlib.figure import Figure
+
+    period = sample_period
+    delay = delay_samples * period
+    top = kd_max or max(3 * damping, 1.5 * (kd or 0.0), 1e-3)
+    kd_grid = np.linspace(0.0, top, 121)
+    fig = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = fig.add_subplot()
+    passive = np.maximum((damping - kd_grid) / (period / 2 + delay), 0.0)
+    ax.fill_betweenx(kd_grid, 0, passive, color="tab:green", alpha=0.25, label="passive")
+    if margin > 0:
+        ax.plot(
+            np.maximum((damping - margin - kd_grid) / (period / 2 + delay), 0.0),
+            kd_grid,
+            "g--",
+            lw=1,
+            label=f"passive with margin {margin:g}",
+        )
+    right = float(np.max(passive))
+    for kh in human_stiffness:
+        boundary = stability_boundary(
+            kd_grid,
+            inertia,
+            damping,
+            period,
+            human_stiffness=kh,
+            human_damping=human_damping,
+            delay_samples=delay_samples,
+        )
+        finite = np.isfinite(boundary)
+        ax.plot(
+            boundary[finite],
+            kd_grid[finite],
+            lw=1.5,
+            label=f"stability limit (stable left), K_h = {kh:g} N m/rad",
+        )
+        if finite.any():
+            right = max(right, float(np.max(boundary[finite])))
+    if kp is not None and kd is not None:
+        ax.plot([kp], [kd], "k*", ms=12, label="gains")
+        right = max(right, kp)
+    ax.set_xlim(0, 1.1 * right if right > 0 else 1.0)
+    ax.set_ylim(0, top)
+    ax.set_xlabel("K_p [N m/rad]")
+    ax.set_ylabel("K_d [N m s/rad]")
+    ax.set_title(title or f"b = {damping:.3g} N m s/rad, T = {period * 1e3:g} ms")
+    ax.legend(fontsize="small", loc="best")
+    return fig
