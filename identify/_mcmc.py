@@ -1,0 +1,364 @@
+"""emcee's affine-invariant ensemble sampler, its diagnostics, and checkpoints to resume from.
+
+`run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
+log-posterior takes every walker of a move in one call (a jitted `vmap`, see
+`identify._log_posterior`). Diagnostics follow emcee's documentation:
+
+- acceptance fraction of each walker (0.2 to 0.5 is healthy for the stretch move);
+- integrated autocorrelation time tau of each parameter (`emcee.autocorr.integrated_time`,
+  Goodman and Weare / Sokal's windowed estimator, on the walkers' mean);
+- burn-in = ceil(2 max tau) steps discarded, thinning by max(1, floor(min tau / 2));
+- effective sample size walkers (steps - burn-in) / tau per parameter;
+- a warning when the chain is shorter than 50 max tau, where tau itself is not yet reliable.
+  `steps="auto"` runs in blocks until it is not (and tau has settled to 2 %).
+
+Checkpoints: every `checkpoint_every` steps, on Ctrl-C and at the end, the chain, its
+log-probabilities, acceptance counts and the sampler's random state are written atomically
+(temporary file, then rename) to one `.npz`. `resume=True` rebuilds emcee's backend from it and
+continues the same chain: the continuation is the chain an uninterrupted run would have drawn.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import emcee
+import numpy as np
+
+from diffsim import InputError
+
+MIN_TAUS = 50  # a chain shorter than this many autocorrelation times is flagged
+_AUTO_BLOCK = 500
+_SETTLED = 0.02
+
+
+@dataclasses.dataclass(frozen=True)
+class Chain:
+    """A finished (or interrupted) run: the whole chain and what it says of itself.
+
+    chain [steps, walkers, theta] and log_prob [steps, walkers] include the burn-in.
+    """
+
+    chain: np.ndarray
+    log_prob: np.ndarray
+    acceptance: np.ndarray  # [walkers]
+    tau: np.ndarray  # [theta], in steps
+    burn: int
+    thin: int
+    ess: np.ndarray  # [theta]
+    warnings: list[str]
+    wall_time: float
+    resumed_from: int  # steps already in the checkpoint when this run began
+    converged: bool
+
+    @property
+    def steps(self) -> int:
+        return int(self.chain.shape[0])
+
+    @property
+    def walkers(self) -> int:
+        return int(self.chain.shape[1])
+
+    def samples(self) -> np.ndarray:
+        """Kept samples, burn-in discarded and thinned, walkers flattened [n, theta]."""
+        kept = self.chain[self.burn :: self.thin]
+        return kept.reshape(-1, self.chain.shape[2])
+
+    def diagnostics(self, names: Sequence[str]) -> dict:
+        """The JSON-able diagnostics (MODEL.json's "mcmc" key)."""
+        return {
+            "sampler": "emcee.EnsembleSampler (stretch move), vectorized JAX log-posterior",
+            "walkers": self.walkers,
+            "steps": self.steps,
+            "burn_in": self.burn,
+            "thin": self.thin,
+            "samples": int(self.samples().shape[0]),
+            "acceptance_fraction": float(np.mean(self.acceptance)),
+            "acceptance_fraction_range": [
+                float(self.acceptance.min()),
+                float(self.acceptance.max()),
+            ],
+            "autocorrelation_time": dict(zip(names, map(float, self.tau), strict=True)),
+            "effective_sample_size": dict(zip(names, map(float, self.ess), strict=True)),
+            "steps_per_autocorrelation_time": float(self.steps / max(self.tau.max(), 1e-12)),
+            "converged": self.converged,
+            "resumed_from_step": self.resumed_from,
+            "wall_time": self.wall_time,
+            "warnings": list(self.warnings),
+        }
+
+
+def autocorrelation_time(chain: np.ndarray) -> np.ndarray:
+    """emcee's integrated autocorrelation time of each parameter [theta], without its
+    "chain too short" refusal (we warn instead)."""
+    if chain.shape[0] < 2:
+        return np.full(chain.shape[2], np.nan)
+    return np.asarray(emcee.autocorr.integrated_time(chain, tol=0, quiet=True))
+
+
+def diagnose(
+    chain: np.ndarray, accepted: np.ndarray, names: Sequence[str]
+) -> tuple[np.ndarray, int, int, np.ndarray, list[str]]:
+    """(tau, burn-in, thin, effective sample size, warnings) of a chain [steps, walkers, theta]."""
+    steps, walkers, _ = chain.shape
+    tau = autocorrelation_time(chain)
+    finite = np.where(np.isfinite(tau), tau, float(steps))
+    burn = min(int(math.ceil(2 * finite.max())), steps // 2)
+    thin = max(1, int(0.5 * finite.min()))
+    ess = walkers * (steps - burn) / np.maximum(finite, 1.0)
+    warnings = []
+    worst = int(np.argmax(finite))
+    if steps < MIN_TAUS * finite[worst]:
+        need = int(math.ceil(1.2 * MIN_TAUS * finite[worst]))
+        warnings.append(
+            f"the chain ({steps} steps) is shorter than {MIN_TAUS} autocorrelation times "
+            f"(tau = {finite[worst]:.1f} steps for {names[worst]}): its estimates, tau included, "
+            f"are not reliable; run longer (--steps {need}, or --steps auto)"
+        )
+    acceptance = accepted / max(steps, 1)
+    if np.mean(acceptance) < 0.1 or np.mean(acceptance) > 0.7:
+        warnings.append(
+            f"the mean acceptance fraction {np.mean(acceptance):.2f} is outside 0.1 to 0.7: "
+            "the posterior is far from what the stretch move suits (multimodal or very narrow)"
+        )
+    stuck = np.flatnonzero(acceptance < 0.02)
+    if stuck.size and np.mean(acceptance) >= 0.1:
+        warnings.append(
+            f"{stuck.size} of {walkers} walkers accepted under 2 % of their moves (stuck walkers)"
+        )
+    return tau, burn, thin, ess, warnings
+
+
+# -- checkpoints --------------------------------------------------------------------------------
+
+
+def _fingerprint(names: Sequence[str], walkers: int) -> str:
+    return f"walkers={walkers};theta=" + ",".join(names)
+
+
+def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: int) -> None:
+    """The backend's chain and random state, atomically (temporary file, then rename)."""
+    it = backend.iteration
+    name, keys, pos, has_gauss, cached = backend.random_state
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                chain=backend.chain[:it],
+                log_prob=backend.log_prob[:it],
+                accepted=backend.accepted,
+                random_name=np.array(name),
+                random_keys=np.asarray(keys),
+                random_position=np.array(pos),
+                random_gauss=np.array([has_gauss, cached], dtype=np.float64),
+                fingerprint=np.array(_fingerprint(names, backend.nwalkers)),
+                seed=np.array(seed),
+            )
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
+    """An emcee backend holding the checkpoint's chain, ready for the sampler to continue."""
+    try:
+        with np.load(path) as f:
+            data = {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise InputError("no checkpoint to resume from", path=path) from None
+    except (OSError, ValueError, KeyError) as e:
+        raise InputError(f"not a readable checkpoint ({e})", path=path) from None
+    if str(data["fingerprint"]) != _fingerprint(names, walkers):
+        raise InputError(
+            f"the checkpoint was written for another problem ({data['fingerprint']}), not "
+            f"{_fingerprint(names, walkers)}; drop --resume (or match --walkers) to start anew",
+            path=path,
+        )
+    backend = emcee.backends.Backend()
+    steps, nwalkers, ndim = data["chain"].shape
+    backend.reset(nwalkers, ndim)
+    backend.chain = data["chain"]
+    backend.log_prob = data["log_prob"]
+    backend.accepted = data["accepted"]
+    backend.iteration = int(steps)
+    has_gauss, cached = data["random_gauss"]
+    backend.random_state = (
+        str(data["random_name"]),
+        data["random_keys"].astype(np.uint32),
+        int(data["random_position"]),
+        int(has_gauss),
+        float(cached),
+    )
+    return backend
+
+
+# -- the run ------------------------------------------------------------------------------------
+
+
+def run_chain(
+    log_prob: Callable[[np.ndarray], np.ndarray],
+    initial: np.ndarray,
+    *,
+    names: Sequence[str],
+    steps: int | str = 2000,
+    seed: int = 0,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+    checkpoint_every: int = 100,
+    max_steps: int = 100_000,
+    progress: bool = False,
+    say: Callable[[str], None] = print,
+) -> Chain:
+    """Sample until the chain holds `steps` steps (all of them, counting a resumed part), or,
+    with `steps="auto"`, until it spans 50 autocorrelation times (at most `max_steps`).
+
+    Args:
+        log_prob: [walkers, theta] -> [walkers] (emcee's `vectorize=True` convention).
+        initial: the walkers' start [walkers, theta] (ignored when resuming).
+        names: a name per coordinate (for diagnostics and the checkpoint's fingerprint).
+        seed: seeds emcee's random state (a resumed chain keeps its own).
+        checkpoint: the `.npz` file to save to (and resume from).
+        progress: show a rich progress bar with the acceptance fraction and tau.
+        say: where messages go.
+    """
+    started = time.perf_counter()
+    walkers, ndim = initial.shape
+    auto = steps == "auto"
+    if not auto and (not isinstance(steps, int) or steps < 1):
+        raise InputError(f"--steps {steps!r} must be a positive integer or 'auto'")
+    path = None if checkpoint is None else Path(checkpoint)
+    backend = None
+    if resume:
+        if path is None:
+            raise InputError("--resume needs a checkpoint file")
+        backend = read_checkpoint(path, names, walkers)
+        say(f"resuming {backend.iteration} steps from {path}")
+    sampler = emcee.EnsembleSampler(walkers, ndim, log_prob, vectorize=True, backend=backend)
+    done = sampler.iteration
+    if backend is None:
+        sampler._random.seed(seed)  # emcee's own RandomState: the global numpy one is left alone
+    if done:
+        state = sampler.get_last_sample()
+    else:
+        state = emcee.State(
+            np.asarray(initial, dtype=np.float64), random_state=sampler.random_state
+        )
+    target = max_steps if auto else int(steps)
+    converged = False
+    old_tau = None
+    with _Progress(progress, target, done) as bar:
+        try:
+            while sampler.iteration < target:
+                block = min(_AUTO_BLOCK if auto else target, target - sampler.iteration)
+                for last in sampler.sample(state, iterations=block, store=True):
+                    state, it = last, sampler.iteration
+                    bar.update(it, sampler)
+                    if path is not None and it % checkpoint_every == 0:
+                        write_checkpoint(path, sampler.backend, names, seed)
+                if auto:
+                    tau = autocorrelation_time(sampler.get_chain())
+                    settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
+                    old_tau = tau
+                    if (
+                        np.all(np.isfinite(tau))
+                        and sampler.iteration >= MIN_TAUS * tau.max()
+                        and settled
+                    ):
+                        converged = True
+                        break
+        except KeyboardInterrupt:
+            if path is not None and sampler.iteration:
+                write_checkpoint(path, sampler.backend, names, seed)
+                say(
+                    f"interrupted: {sampler.iteration} steps saved to {path}; "
+                    "continue with --resume"
+                )
+            raise
+    if path is not None:
+        write_checkpoint(path, sampler.backend, names, seed)
+    chain = sampler.get_chain()
+    tau, burn, thin, ess, warnings = diagnose(chain, sampler.backend.accepted, names)
+    if auto and not converged:
+        warnings.append(f"--steps auto stopped at the limit of {max_steps} steps before 50 tau")
+    if not auto:
+        converged = not any("autocorrelation times" in w for w in warnings)
+    return Chain(
+        chain=chain,
+        log_prob=sampler.get_log_prob(),
+        acceptance=sampler.backend.accepted / max(sampler.iteration, 1),
+        tau=tau,
+        burn=burn,
+        thin=thin,
+        ess=ess,
+        warnings=warnings,
+        wall_time=time.perf_counter() - started,
+        resumed_from=done,
+        converged=converged,
+    )
+
+
+class _Progress:
+    """A rich progress bar with the running acceptance fraction and tau (or nothing)."""
+
+    def __init__(self, enabled: bool, total: int, done: int):
+        self.enabled = enabled
+        self.total, self.done = total, done
+        self._last_tau = math.nan
+        self._tau_at = 0
+
+    def __enter__(self):
+        if not self.enabled:
+            return self
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self._bar = Progress(
+            TextColumn("mcmc"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("acceptance {task.fields[acceptance]}  tau {task.fields[tau]}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
+        self._bar.__enter__()
+        self._task = self._bar.add_task(
+            "mcmc", total=self.total, completed=self.done, acceptance="-", tau="-"
+        )
+        return self
+
+    def update(self, iteration: int, sampler: emcee.EnsembleSampler) -> None:
+        if not self.enabled:
+            return
+        acceptance = float(np.mean(sampler.backend.accepted)) / max(iteration, 1)
+        if iteration - self._tau_at >= max(50, iteration // 10):
+            self._tau_at = iteration
+            self._last_tau = float(np.nanmax(autocorrelation_time(sampler.get_chain())))
+        tau = (
+            "-"
+            if math.isnan(self._last_tau)
+            else f"{self._last_tau:.1f} (x50 = {50 * self._last_tau:.0f})"
+        )
+        self._bar.update(self._task, completed=iteration, acceptance=f"{acceptance:.2f}", tau=tau)
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self._bar.__exit__(*exc)
+        return False
