@@ -1,0 +1,98 @@
+"""A plain numpy loop of the benchmark's closed loop, for timing diffsim against.
+
+The same model as `diffsim.simulate` for a horizontal Stribeck joint under `diffsim.controllers.PD`
+(no velocity filter, no sensor, no drive, no stops): per controller tick T
+
+    velocity = (q_k - q_{k-1}) / T                                # backward difference
+    u        = kp (reference - q_k) + kd (reference_velocity - velocity) + torque + external
+
+then `substeps` substeps of h = T / substeps, the semi-implicit Euler of `diffsim._integrator`
+with the Stribeck magnitude taken at the substep's starting velocity:
+
+    slip   = coulomb + (static - coulomb) exp(-(v / stribeck_velocity)^2)
+    p      = J v + h (u - offset);  p = p - clip(p, -h slip, h slip)
+    v_next = p / (J + h damping);   q_next = q + h v_next
+
+The loop body is written once against a tiny array namespace, so one code path runs both on
+Python floats with `math` (batch 1: the fastest plain-Python loop) and on numpy arrays of shape
+[batch] (one numpy call per operation, vectorised over the batch, looping over time in Python).
+`tests/test_benchmark_references.py` checks both against diffsim to 1e-10 in float64.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+PARAMETERS = ("inertia", "damping", "coulomb", "static", "stribeck_velocity", "offset")
+
+SCALAR = SimpleNamespace(exp=math.exp, clip=lambda x, lo, hi: min(max(x, lo), hi))
+ARRAY = SimpleNamespace(exp=np.exp, clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi))
+
+
+def simulate(
+    params: dict,
+    kp: float,
+    kd: float,
+    torque,
+    *,
+    sample_period: float,
+    substeps: int = 1,
+    reference=None,
+    reference_velocity=None,
+    external=None,
+    initial_position=0.0,
+    initial_velocity=0.0,
+) -> dict[str, np.ndarray]:
+    """Run the loop; returns position, velocity and command at the start of each tick.
+
+    Args:
+        params: the joint's `PARAMETERS` [SI units], each a float (a plain Python loop) or an
+            array of shape [batch] (vectorised over the batch); missing `offset` is 0.
+        kp, kd: PD gains [N m/rad, N m s/rad].
+        torque: feed-forward torque per tick [N m], shape [time].
+        sample_period: controller tick T [s].
+        substeps: plant substeps per tick.
+        reference, reference_velocity, external: per tick [rad, rad/s, N m]; zero if None.
+
+    Returns:
+        {"position", "velocity", "command"}: arrays of shape [time] or [batch, time].
+    """
+    batched = any(np.ndim(params[k]) for k in params)
+    xp = ARRAY if batched else SCALAR
+    p = {k: _value(params.get(k, 0.0), batched) for k in PARAMETERS}
+    per_tick = [_series(a, len(torque)) for a in (torque, reference, reference_velocity, external)]
+    q = _value(initial_position, batched) + 0 * p["inertia"]
+    v = _value(initial_velocity, batched) + 0 * p["inertia"]
+    h = sample_period / substeps
+    # Loop-invariant products, hoisted as a numpy programmer would.
+    inertia, friction_gap = p["inertia"], p["static"] - p["coulomb"]
+    denominator = inertia + h * p["damping"]
+    out = {name: [] for name in ("position", "velocity", "command")}
+    previous = q
+    for u_ff, ref, ref_vel, ext in zip(*per_tick, strict=True):
+        velocity = (q - previous) / sample_period
+        previous = q
+        command = kp * (ref - q) + kd * (ref_vel - velocity) + u_ff
+        out["position"].append(q)
+        out["velocity"].append(v)
+        out["command"].append(command)
+        explicit = command + ext - p["offset"]
+        for _ in range(substeps):
+            ratio = v / p["stribeck_velocity"]
+            slip = h * (p["coulomb"] + friction_gap * xp.exp(-(ratio * ratio)))
+            momentum = inertia * v + h * explicit
+            momentum = momentum - xp.clip(momentum, -slip, slip)
+            v = momentum / denominator
+            q = q + h * v
+    return {k: np.stack(a, axis=-1) for k, a in out.items()}
+
+
+def _value(x, batched: bool):
+    return np.asarray(x, dtype=float) if batched else float(x)
+
+
+def _series(a, n: int) -> list[float]:
+    return [0.0] * n if a is None else np.asarray(a, dtype=float).tolist()
