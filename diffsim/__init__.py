@@ -28,6 +28,8 @@ _EXPORTS = {
     "Trajectory": "._simulate",
     "TrialInputs": "._simulate",
     "simulate": "._simulate",
+    "simulate_cost": "._simulate",
+    "Tick": "._simulate",
     "trial_inputs": "._simulate",
     "Model": "._model",
     "controller_from_spec": "._model",

@@ -13,6 +13,9 @@ reverse-mode gradients flow through whole trials; each tick is rematerialised
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -120,6 +123,45 @@ def simulate(
     Returns:
         The trajectory at the controller ticks.
     """
+    emit = lambda tick: (tick.position, tick.velocity, tick.measured_position, tick.command)
+    _, outputs = _rollout(joint, controller, inputs, substeps, sensor, key, emit, None)
+    return Trajectory(inputs.time, *outputs)
+
+
+def simulate_cost(
+    joint: Joint,
+    controller: AbstractController,
+    inputs: TrialInputs,
+    cost: Callable[[Tick], Float[Array, ""]],
+    *,
+    substeps: int = 10,
+    sensor: Sensor | None = None,
+    key: PRNGKeyArray | None = None,
+) -> Float[Array, ""]:
+    """The sum over ticks of `cost(tick)`, accumulated inside the scan.
+
+    Nothing per tick is stored, so memory stays flat in the trial's length: this is the form
+    for large batches (a million joints over 20 s) and for tuning objectives.
+    """
+    total, _ = _rollout(joint, controller, inputs, substeps, sensor, key, None, cost)
+    return total
+
+
+class Tick(NamedTuple):
+    """One controller tick as a running cost sees it (all scalars)."""
+
+    position: Float[Array, ""]
+    velocity: Float[Array, ""]
+    measured_position: Float[Array, ""]
+    command: Float[Array, ""]
+    reference: Float[Array, ""]
+    reference_velocity: Float[Array, ""]
+    torque: Float[Array, ""]
+    external: Float[Array, ""]
+
+
+def _rollout(joint, controller, inputs, substeps, sensor, key, emit, cost):
+    """The scan shared by `simulate` (emit per-tick outputs) and `simulate_cost` (sum)."""
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
     period = inputs.sample_period
@@ -143,10 +185,11 @@ def simulate(
     first_key = None if keys is None else keys[0]
     controller_state = controller.init(sample_at(first, plant.position, first_key))
     delay_line = jnp.zeros((joint.drive.delay,), dtype=inputs.torque.dtype)
+    total = jnp.zeros((), dtype=inputs.torque.dtype)
 
     @jax.checkpoint
     def tick(carry, xs):
-        plant, controller_state, delay_line = carry
+        plant, controller_state, delay_line, total = carry
         k_inputs, k_key = xs
         sample = sample_at(k_inputs, plant.position, k_key)
         controller_state, command = controller.step(controller_state, sample, period)
@@ -154,17 +197,19 @@ def simulate(
             delay_line, command = _delay(delay_line, command)
         command = joint.saturate(command)
         applied = command + sample.external
+        # Substeps unrolled: one fused body per tick, the state kept in registers on a GPU.
+        next_plant = plant
+        for _ in range(substeps):
+            next_plant = substep(joint, next_plant, applied, dt)
+        now = Tick(plant.position, plant.velocity, sample.position, command, *k_inputs)
+        if cost is not None:
+            total = total + cost(now)
+        out = None if emit is None else emit(now)
+        return (next_plant, controller_state, delay_line, total), out
 
-        def body(state, _):
-            return substep(joint, state, applied, dt), None
-
-        next_plant, _ = jax.lax.scan(body, plant, None, length=substeps)
-        out = (plant.position, plant.velocity, sample.position, command)
-        return (next_plant, controller_state, delay_line), out
-
-    carry = (plant, controller_state, delay_line)
-    _, (position, velocity, measured, command) = jax.lax.scan(tick, carry, (per_tick, keys))
-    return Trajectory(inputs.time, position, velocity, measured, command)
+    carry = (plant, controller_state, delay_line, total)
+    (_, _, _, total), outputs = jax.lax.scan(tick, carry, (per_tick, keys))
+    return total, outputs
 
 
 def _delay(line: Float[Array, " delay"], command):

@@ -256,3 +256,17 @@ def test_encoder_quantises_and_noise_has_its_std():
     assert float(jnp.max(jnp.abs(reading - q))) <= np.pi / 4000 + 1e-12
     noisy = ds.Sensor(0.0, 1e-3).measure(jnp.zeros(20000), jax.random.key(0))
     assert float(jnp.std(noisy)) == pytest.approx(1e-3, rel=0.03)
+
+
+def test_running_cost_equals_the_sum_over_the_stored_trajectory():
+    joint = ds.Joint(inertia=0.07, damping=0.3, coulomb=0.1, static=0.2, friction="stribeck")
+    inputs = ds.position_chirp(duration=1.0, amplitude=0.3)
+    pd = C.PD(kp=20.0, kd=0.5)
+    tr = ds.simulate(joint, pd, inputs)
+    expected = jnp.sum((tr.position - inputs.reference) ** 2 + 1e-3 * tr.command**2)
+    cost = lambda tick: (tick.position - tick.reference) ** 2 + 1e-3 * tick.command**2
+    total = ds.simulate_cost(joint, pd, inputs, cost)
+    np.testing.assert_allclose(total, expected, rtol=1e-12)
+    grad = jax.grad(lambda c: ds.simulate_cost(joint, c, inputs, cost))(pd)
+    check(lambda c: ds.simulate_cost(joint, c, inputs, cost), pd, lambda c: c.kp)
+    assert np.isfinite(float(grad.kd))
