@@ -22,6 +22,7 @@ of the physical values (`identify._priors`); the Jacobian terms make it one in t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -35,6 +36,16 @@ from jaxtyping import Array, Float, Int
 from ._output_error import Layout, TrialProblem, joint_of, trial_residuals
 from ._parameters import Parameterisation
 from ._priors import NOISE_PREFIX, Likelihood, Prior
+
+
+@dataclasses.dataclass(frozen=True)
+class FitProblem:
+    """The output-error optimum a posterior starts from (kept by `identify` in `ModelFit`)."""
+
+    param: Parameterisation
+    problems: tuple[TrialProblem, ...]
+    layout: Layout
+    x: np.ndarray  # the unconstrained optimum [free + nuisance]
 
 
 class OutputErrorResiduals(eqx.Module):

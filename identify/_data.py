@@ -1,0 +1,136 @@
+"""What a fit reads from a recorded `Trial`: the measured position, the input, the controller.
+
+A trial is open loop (its `torque` channel drives the joint through `Playback`), closed loop
+(its metadata names a controller, which is simulated from the `reference` channel), or
+unforced (a free swing). Whether gravity acts follows the kind: free swings and walking have
+it; chirps, steps and sines are taken to be horizontal; `"gravity": true/false` in the trial
+metadata overrides that.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from diffsim import InputError, Trial
+
+_GRAVITY_KINDS = ("free_swing", "walking")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrialData:
+    """One trial, SI units, as numpy arrays of shape [time].
+
+    Attributes:
+        name: the trial name.
+        kind: the trial kind.
+        joint: "rotary" or "prismatic".
+        sample_period: controller tick [s].
+        position: measured position [rad or m].
+        torque: applied or commanded torque [N m or N]; None if the trial has none.
+        reference: reference position [rad or m]; None if none.
+        controller: the controller spec from the metadata; None for open loop.
+        gravity: whether gravity acts on the joint in this trial.
+    """
+
+    name: str
+    kind: str
+    joint: str
+    sample_period: float
+    position: np.ndarray
+    torque: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    controller: Mapping[str, Any] | None = None
+    gravity: bool = False
+
+    @property
+    def closed_loop(self) -> bool:
+        return self.controller is not None and self.controller.get("type") != "playback"
+
+    @property
+    def forced(self) -> bool:
+        """Whether a torque drives the joint (so the torque scale, the inertia, is known)."""
+        return self.torque is not None
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+
+def trial_data(trial: Trial, *, source: str = "") -> TrialData:
+    """Check a recorded trial and take what a fit needs; `InputError` naming what is wrong."""
+    where = f"{source}: trial {trial.name!r}" if source else f"trial {trial.name!r}"
+    if "position" not in trial.channels:
+        raise InputError(f"{where} has no 'position' channel (channels: {list(trial.channels)})")
+    if trial.time.size < 50:
+        raise InputError(f"{where} has only {trial.time.size} samples; a fit needs at least 50")
+    steps = np.diff(trial.time)
+    period = trial.sample_period
+    uneven = np.flatnonzero(np.abs(steps - period) > 0.01 * period)
+    if uneven.size:
+        k = int(uneven[0])
+        raise InputError(
+            f"{where}: uneven sampling at sample {k + 1} (step {steps[k]:g} s, median {period:g} s)"
+        )
+    channels = {}
+    for role in ("position", "torque", "reference"):
+        if role in trial.channels:
+            values = np.asarray(trial[role], dtype=np.float64)
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:
+                raise InputError(f"{where}, channel {role!r}, sample {bad[0]}: not finite")
+            channels[role] = values
+    controller = trial.metadata.get("controller")
+    if controller is not None and controller.get("type") not in (None, "playback"):
+        if "reference" not in channels:
+            raise InputError(
+                f"{where}: closed loop ({controller.get('type')}) but no 'reference' channel"
+            )
+    gravity = bool(trial.metadata.get("gravity", trial.kind in _GRAVITY_KINDS))
+    if trial.joint != "rotary":
+        gravity = False
+    return TrialData(
+        name=trial.name,
+        kind=trial.kind,
+        joint=trial.joint,
+        sample_period=period,
+        position=channels["position"],
+        torque=channels.get("torque"),
+        reference=channels.get("reference"),
+        controller=dict(controller) if controller else None,
+        gravity=gravity,
+    )
+
+
+def check_joint(trials: Sequence[TrialData]) -> str:
+    """The joint kind all trials share; `InputError` if they differ."""
+    kinds = {t.joint for t in trials}
+    if len(kinds) != 1:
+        raise InputError(f"trials mix joint kinds {sorted(kinds)}; fit one joint at a time")
+    return kinds.pop()
+
+
+def initial_state(position: np.ndarray, sample_period: float, n: int = 25) -> tuple[float, float]:
+    """Position [rad or m] and velocity at the first sample from a quadratic fitted to the first
+    `n` samples: robust to encoder steps, unlike a first difference."""
+    n = min(n, len(position))
+    t = np.arange(n) * sample_period
+    c = np.polyfit(t, position[:n], 2)
+    return float(c[2]), float(c[1])
+
+
+def noise_scale(position: np.ndarray, sample_period: float) -> float:
+    """Standard deviation of the position noise [rad or m]: the spread of the signal about
+    a local quadratic (second differences, median-based), floored at the quantisation step
+    / sqrt 12."""
+    d2 = np.diff(position, 2)
+    # Second differences of white noise have variance 6 sigma^2; the MAD resists motion.
+    sigma = 1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0)
+    steps = np.abs(np.diff(position))
+    steps = steps[steps > 0]
+    quantum = float(np.min(steps)) if steps.size else 0.0
+    floor = quantum / math.sqrt(12.0)
+    return float(max(sigma, floor, 1e-12))

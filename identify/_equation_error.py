@@ -1,0 +1,182 @@
+"""Equation error: the inverse model on filtered derivatives, by linear least squares.
+
+The IDIM-LS method of the EMPS benchmark (Janot, Gautier and Brunot, 2019, section 3):
+
+1. the measured position is low-pass filtered by a zero-phase Butterworth filter (order 4,
+   applied forwards and backwards: no lag), and differentiated twice by central differences;
+2. the inverse model, linear in the parameters,
+
+       tau = J ddq + b dq + F_c sign(dq) + offset + g cos(a) sin q - g sin(a) cos q
+
+   (Stribeck: F_c sign(dq) (1 - e) + F_s sign(dq) e, e = exp(-(dq/v_s)^2), linear for a fixed
+   v_s, which a grid search picks) gives one row per sample;
+3. every column and the torque go through the same low-pass and decimation ("parallel
+   filtering": the torque ripple the controller rejects is removed alike from both sides);
+4. ordinary least squares; standard deviations std(e) sqrt(diag((X^T X)^-1)).
+
+Rows of several trials are stacked; columns a trial cannot tell (gravity in a horizontal
+chirp) are zero in its rows. A trial without torque (a free swing) contributes tau = 0 rows,
+so the fit is homogeneous; a fixed parameter (inertia = 1) moves its column to the left side.
+
+It is an initialiser for the output-error fit and a method in its own right (EMPS).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import scipy.signal
+
+from ._data import TrialData
+
+_BORDER = 50  # samples dropped at each end: filtfilt and central differences ring there
+
+
+@dataclasses.dataclass(frozen=True)
+class EquationErrorResult:
+    """Values and standard deviations of the fitted parameters (SI units).
+
+    `relative_error` is 100 ||y - X theta|| / ||y|| [%] (eq. 11 of the EMPS paper) on the
+    filtered, decimated torque; `condition` the condition number of the observation matrix.
+    """
+
+    values: dict[str, float]
+    std: dict[str, float]
+    relative_error: float
+    condition: float
+    rows: int
+
+
+def filtered_states(
+    position: np.ndarray, sample_period: float, cutoff: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-phase Butterworth (order 4, `cutoff` [Hz]) then central differences: q, dq, ddq."""
+    nyquist = 0.5 / sample_period
+    b, a = scipy.signal.butter(4, min(cutoff / nyquist, 0.99))
+    q = scipy.signal.filtfilt(b, a, position)
+    dq = np.gradient(q, sample_period)
+    ddq = np.gradient(dq, sample_period)
+    return q, dq, ddq
+
+
+def decimation_factor(sample_period: float, cutoff: float) -> int:
+    """The EMPS rule: keep the band below 0.4 `cutoff`; factor round(0.8 f_nyq / (0.4 cutoff))."""
+    return max(1, round(0.8 * 0.5 / sample_period / (0.4 * cutoff)))
+
+
+def default_cutoff(sample_period: float) -> float:
+    """100 Hz (EMPS: 5 x the 20 Hz closed-loop bandwidth), at most a fifth of the rate."""
+    return min(100.0, 0.2 / sample_period)
+
+
+def _decimate(x: np.ndarray, factor: int) -> np.ndarray:
+    if factor == 1:
+        return x
+    # Chebyshev I of order 8 at 0.8 f_nyq / factor, forwards and backwards, as MATLAB's decimate.
+    return scipy.signal.decimate(x, factor, ftype="iir", zero_phase=True, axis=0)
+
+
+def _friction_columns(model: str, dq: np.ndarray, stribeck_velocity: float) -> dict:
+    s = np.sign(dq)
+    if model == "viscous":
+        return {}
+    if model == "coulomb":
+        return {"coulomb": s}
+    e = np.exp(-np.square(dq / stribeck_velocity))
+    return {"coulomb": s * (1 - e), "static": s * e}
+
+
+def _trial_rows(trial: TrialData, model: str, stribeck_velocity, cutoff, names, fixed):
+    q, dq, ddq = filtered_states(trial.position, trial.sample_period, cutoff)
+    columns = {"inertia": ddq, "damping": dq, "offset": np.ones_like(q)}
+    columns.update(_friction_columns(model, dq, stribeck_velocity))
+    gravity = trial.gravity
+    zero = np.zeros_like(q)
+    columns["gravity_cos"] = np.sin(q) if gravity else zero
+    columns["gravity_sin"] = -np.cos(q) if gravity else zero
+    y = np.zeros_like(q) if trial.torque is None else trial.torque.copy()
+    for name, value in fixed.items():
+        if name in columns:
+            y = y - value * columns[name]
+    if gravity and "gravity" in fixed:
+        y = y - fixed["gravity"] * np.sin(q - fixed.get("gravity_angle", 0.0))
+    X = np.stack([columns[n] for n in names], axis=1)
+    keep = slice(_BORDER, len(q) - _BORDER)
+    factor = decimation_factor(trial.sample_period, cutoff)
+    return _decimate(X[keep], factor), _decimate(y[keep], factor)
+
+
+def _linear_names(model: str, free: Sequence[str]) -> list[str]:
+    names = [n for n in ("inertia", "damping", "coulomb", "static", "offset") if n in free]
+    present = {"viscous": (), "coulomb": ("coulomb",), "stribeck": ("coulomb", "static")}[model]
+    names = [n for n in names if n not in ("coulomb", "static") or n in present]
+    if "gravity" in free:
+        names += ["gravity_cos", "gravity_sin"]
+    return names
+
+
+def _solve(trials, model, stribeck_velocity, cutoff, names, fixed):
+    blocks = [_trial_rows(t, model, stribeck_velocity, cutoff, names, fixed) for t in trials]
+    X = np.concatenate([b[0] for b in blocks])
+    y = np.concatenate([b[1] for b in blocks])
+    theta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    error = y - X @ theta
+    return theta, error, X, y
+
+
+def equation_error(
+    trials: Sequence[TrialData],
+    *,
+    friction: str,
+    free: Sequence[str],
+    fixed: Mapping[str, float] | None = None,
+    cutoff: float | None = None,
+) -> EquationErrorResult:
+    """Fit the inverse model to the trials (IDIM-LS).
+
+    Args:
+        trials: one joint's trials (rows stacked).
+        friction: the friction model; LuGre is fitted as its steady state (Stribeck).
+        free: the parameters to fit (DESIGN.md names); `stribeck_velocity` by grid search.
+        fixed: values of parameters held fixed (their columns move to the torque side).
+        cutoff: Butterworth cutoff [Hz]; `default_cutoff` of the first trial if None.
+
+    Returns:
+        The estimates, with the free parameters not in the linear model (LuGre bristles) absent.
+    """
+    fixed = dict(fixed or {})
+    cutoff = default_cutoff(trials[0].sample_period) if cutoff is None else cutoff
+    model = "stribeck" if friction == "lugre" else friction
+    names = _linear_names(model, free)
+    if model == "stribeck":
+        if "stribeck_velocity" in fixed:
+            grid = [fixed["stribeck_velocity"]]
+        else:
+            speed = max(np.percentile(np.abs(np.gradient(t.position)), 90) / t.sample_period for t in trials)
+            grid = np.geomspace(1e-3, 1.0, 31) * speed
+        fits = [(_solve(trials, model, v, cutoff, names, fixed), v) for v in grid]
+        (theta, error, X, y), vs = min(fits, key=lambda f: float(np.sum(f[0][1] ** 2)))
+    else:
+        theta, error, X, y = _solve(trials, model, 1.0, cutoff, names, fixed)
+        vs = None
+    inverse = np.linalg.pinv(X.T @ X)
+    sigma = float(np.std(error))
+    std_theta = sigma * np.sqrt(np.abs(np.diag(inverse)))
+    values = dict(zip(names, theta.tolist()))
+    std = dict(zip(names, std_theta.tolist()))
+    if vs is not None and "stribeck_velocity" in free:
+        values["stribeck_velocity"] = float(vs)
+        std["stribeck_velocity"] = math.nan
+    if "gravity_cos" in values:
+        gc, gs = values.pop("gravity_cos"), values.pop("gravity_sin")
+        sc, ss = std.pop("gravity_cos"), std.pop("gravity_sin")
+        values["gravity"] = math.hypot(gc, gs)
+        values["gravity_angle"] = math.atan2(gs, gc)
+        std["gravity"] = math.hypot(sc, ss)
+        std["gravity_angle"] = std["gravity"] / max(values["gravity"], 1e-300)
+    norm_y = float(np.linalg.norm(y))
+    relative = 100 * float(np.linalg.norm(error)) / norm_y if norm_y > 0 else math.nan
+    return EquationErrorResult(values, std, relative, float(np.linalg.cond(X)), len(y))

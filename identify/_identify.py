@@ -1,0 +1,461 @@
+"""identify(trials, friction=...) -> IdentifyResult: one joint, one parameter set, all trials.
+
+The pipeline, per friction model:
+
+1. equation error (IDIM-LS, `_equation_error`) on all trials gives the starting values;
+2. output error (`_output_error`) refines them by Levenberg-Marquardt on the simulated
+   positions of all trials at once, with per-trial nuisance terms (initial states, segment
+   states for multiple shooting, sensor offsets);
+3. the Gauss-Newton covariance sigma^2 (J^T J)^-1, mapped to physical units by the chain rule
+   of the transforms, gives standard deviations, 95 % intervals and correlations;
+4. with `friction="auto"` every model is fitted and the least BIC chosen (`_selection`).
+
+Chirps (open-loop trials with a torque) also get a frequency-response fit, reported alongside.
+`validate` trials are simulated with the identified parameters (only their initial states
+fitted) and scored with the same metrics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+import diffsim
+from diffsim import InputError, Trial
+from diffsim._model import VERSION
+from diffsim._units import parameter_unit
+
+from . import _metrics, _selection
+from ._data import TrialData, check_joint, initial_state, noise_scale, trial_data
+from ._equation_error import default_cutoff, equation_error, filtered_states
+from ._frequency_response import fit_first_order, frequency_response
+from ._output_error import (
+    Layout,
+    OutputErrorFit,
+    TrialProblem,
+    fit_output_error,
+    joint_of,
+    simulate_problem,
+    split,
+    trial_problem,
+)
+from ._parameters import Parameterisation, parameterise, physical_names
+
+MODELS = ("viscous", "coulomb", "stribeck", "lugre")
+Z95 = 1.959963984540054
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelFit:
+    """One friction model fitted to the trials."""
+
+    friction: str
+    names: tuple[str, ...]  # free physical parameters
+    values: dict[str, float]  # every physical parameter the model uses (free and fixed)
+    std: dict[str, float]
+    covariance: np.ndarray  # [free, free], physical units
+    correlation: np.ndarray
+    fixed: dict[str, float]
+    start: dict[str, float]  # equation-error values the fit started from
+    trials: list[dict]
+    criteria: dict[str, float]
+    warnings: list[str]
+    optimiser: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentifyResult:
+    """What `identify` found; `result_document` turns it into MODEL.json."""
+
+    joint: str
+    chosen: ModelFit
+    fits: dict[str, ModelFit]
+    validation: list[dict]
+    frequency_response: dict[str, dict]
+    controller: dict | None
+    notes: list[str]
+    wall_time: float
+
+    @property
+    def friction(self) -> str:
+        return self.chosen.friction
+
+    @property
+    def values(self) -> dict[str, float]:
+        return self.chosen.values
+
+    @property
+    def std(self) -> dict[str, float]:
+        return self.chosen.std
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.chosen.warnings
+
+    @property
+    def joint_model(self) -> diffsim.Joint:
+        """The identified `diffsim.Joint`."""
+        return diffsim.joint_from_parameters(self.values, friction=self.friction, kind=self.joint)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Options:
+    substeps: int
+    segment_duration: float
+    cutoff: float | None
+    max_steps: int
+    tolerance: float
+
+
+def identify(
+    trials: Sequence[Trial],
+    *,
+    friction: str,
+    fix: Mapping[str, float] | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    validate: Sequence[Trial] = (),
+    progress: Callable[[str], None] | None = None,
+    substeps: int = 10,
+    segment_duration: float = 5.0,
+    cutoff: float | None = None,
+    max_steps: int = 100,
+    tolerance: float = 1e-6,
+) -> IdentifyResult:
+    """Identify one joint from one or more trials, jointly.
+
+    Args:
+        trials: recorded trials of the same joint (chirps, free swings, closed-loop runs...).
+        friction: "viscous", "coulomb", "stribeck", "lugre", or "auto" (least BIC).
+        fix: parameters held at given values (SI units).
+        bounds: (low, high) of parameters kept inside by a scaled logistic.
+        validate: trials scored with the identified model, not fitted.
+        progress: called with a short description as each stage starts.
+        substeps: plant substeps per controller tick in the simulations.
+        segment_duration: multiple-shooting segment length [s] for open-loop trials.
+        cutoff: low-pass cutoff [Hz] of the equation-error filter (default 100 Hz).
+        max_steps: Levenberg-Marquardt iteration limit.
+        tolerance: relative and absolute tolerance of the Levenberg-Marquardt step and cost.
+
+    Returns:
+        The chosen model, every fitted model, metrics and warnings.
+
+    Note: run with float64 enabled (`jax.config.update("jax_enable_x64", True)`).
+    """
+    started = time.perf_counter()
+    say = progress or (lambda stage: None)
+    if not jnp.zeros(()).dtype == jnp.float64:
+        raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
+    if friction not in MODELS + ("auto",):
+        raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
+    if not trials:
+        raise InputError("no trials to fit")
+    data = [trial_data(t) for t in trials]
+    held_out = [trial_data(t) for t in validate]
+    joint = check_joint(data + held_out)
+    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance)
+    notes = _notes(data, fix or {})
+    response = {}
+    for t in data:
+        if t.torque is not None and not t.closed_loop and t.kind == "chirp":
+            say(f"frequency response of {t.name}")
+            response[t.name] = _chirp_response(t)
+    fits = {}
+    for model in MODELS if friction == "auto" else (friction,):
+        say(f"fitting {model} friction")
+        fits[model] = _fit_model(model, data, joint, dict(fix or {}), dict(bounds or {}), options)
+    chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    validation = []
+    for t in held_out:
+        say(f"validating on {t.name}")
+        validation.append(_validate(chosen, t, joint, options))
+    return IdentifyResult(
+        joint=joint,
+        chosen=chosen,
+        fits=fits,
+        validation=validation,
+        frequency_response=response,
+        controller=_shared_controller(data),
+        notes=notes,
+        wall_time=time.perf_counter() - started,
+    )
+
+
+def _notes(data: Sequence[TrialData], fix: Mapping[str, float]) -> list[str]:
+    notes = []
+    if not any(t.forced for t in data) and "inertia" not in fix:
+        notes.append(
+            "no trial applies a torque, so the torque scale is unknown: inertia is fixed to 1 "
+            "and every other torque parameter (damping, friction, gravity) is its ratio to "
+            "the inertia"
+        )
+    if any(t.gravity for t in data) and any(not t.gravity for t in data):
+        notes.append(
+            "gravity acts only in the trials with gravity ("
+            + ", ".join(t.name for t in data if t.gravity)
+            + "); the others are taken to be horizontal"
+        )
+    return notes
+
+
+def _chirp_response(t: TrialData) -> dict:
+    velocity = np.gradient(t.position, t.sample_period)
+    fr = frequency_response(t.torque, velocity, t.sample_period)
+    try:
+        return fit_first_order(fr).as_dict()
+    except ValueError as e:
+        return {"error": str(e)}
+
+
+def _shared_controller(data: Sequence[TrialData]) -> dict | None:
+    specs = [t.controller for t in data]
+    if specs[0] is None or any(s != specs[0] for s in specs):
+        return None
+    spec = dict(specs[0])
+    spec.setdefault("sample_rate", 1.0 / data[0].sample_period)
+    return spec
+
+
+# -- one friction model --------------------------------------------------------------------------
+
+
+def _start_values(model, names, data, fixed, cutoff) -> dict[str, float]:
+    """Equation-error estimates, made physical where least squares strays."""
+    free = [n for n in names if n not in fixed]
+    ee = equation_error(data, friction=model, free=free, fixed=fixed, cutoff=cutoff)
+    start = {n: v for n, v in ee.values.items() if n in names}
+    speed = max(float(np.percentile(np.abs(np.gradient(t.position)), 90)) / t.sample_period for t in data)
+    start.setdefault("inertia", 1.0)
+    start["inertia"] = start["inertia"] if start["inertia"] > 0 else 1.0
+    scale = max(abs(start.get("damping", 0.0)) * speed, 1e-3 * start["inertia"] * speed)
+    for n in ("damping", "coulomb"):
+        if n in names:
+            start[n] = max(start.get(n, 0.0), 1e-2 * scale)
+    if "static" in names:
+        start["static"] = max(start.get("static", 0.0), start["coulomb"])
+    if "stribeck_velocity" in names:
+        start["stribeck_velocity"] = start.get("stribeck_velocity", 0.1 * speed)
+    if model == "lugre":
+        noise = min(noise_scale(t.position, t.sample_period) for t in data)
+        start["bristle_stiffness"] = start["static"] / (10 * noise)
+        start["bristle_damping"] = 1e-3 * math.sqrt(start["bristle_stiffness"] * start["inertia"])
+    start.setdefault("offset", 0.0)
+    if "gravity" in names:
+        start["gravity"] = max(start.get("gravity", 0.0), 1e-3 * scale)
+        start.setdefault("gravity_angle", 0.0)
+    start.update(fixed)
+    return start
+
+
+def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
+    problems = []
+    first_gravity = next((t.name for t in data if t.gravity), None)
+    for t in data:
+        cutoff = options.cutoff or default_cutoff(t.sample_period)
+        q, dq, _ = filtered_states(t.position, t.sample_period, cutoff)
+        segments = max(1, round((len(t) - 1) * t.sample_period / options.segment_duration))
+        problems.append(
+            trial_problem(
+                t,
+                noise=noise_scale(t.position, t.sample_period),
+                states=(q, dq),
+                initial=initial_state(t.position, t.sample_period),
+                segment_ticks=math.ceil((len(t) - 1) / segments),
+                position_offset=offsets and t.gravity and t.name != first_gravity,
+            )
+        )
+    return problems
+
+
+def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
+    torque = any(t.forced for t in data)
+    gravity = any(t.gravity for t in data)
+    names = physical_names(model, joint=joint, torque=torque, gravity=gravity)
+    always = {} if torque or "inertia" in fix else {"inertia": 1.0}
+    for name in fix:
+        if name not in names:
+            always[name] = fix[name]  # a term the model does not free, set by the user
+    fixed = {**always, **fix}
+    start = _start_values(model, names, data, fixed, options.cutoff)
+    param = parameterise(names, start, fix=fix, bounds=bounds, always_fixed=always)
+    problems = _problems(data, joint, options)
+    layout = Layout(model, joint, options.substeps, tuple(p.nuisance_size for p in problems))
+    x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
+    fit = fit_output_error(
+        x0,
+        param,
+        tuple(problems),
+        layout,
+        rtol=options.tolerance,
+        atol=options.tolerance,
+        max_steps=options.max_steps,
+    )
+    return _summarise(model, param, problems, layout, fit, data, start, fixed)
+
+
+def _covariance(fit: OutputErrorFit, param: Parameterisation, dof: int):
+    """sigma^2 (J^T J)^-1 of the unconstrained vector, and its physical block."""
+    jac = fit.jacobian
+    sigma2 = float(fit.residuals @ fit.residuals) / max(dof, 1)
+    fisher = jac.T @ jac
+    cov_x = sigma2 * np.linalg.pinv(fisher)
+    k = len(param.free)
+    d = param.jacobian(fit.x[:k])
+    cov = cov_x[:k, :k] * np.outer(d, d)
+    return cov, fisher[:k, :k] * np.outer(1 / d, 1 / d) if k else fisher[:0, :0]
+
+
+def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
+    k = len(param.free)
+    shared, parts = split(jnp.asarray(fit.x), param, layout)
+    values = {n: float(v) for n, v in param.physical(shared).items()}
+    n_data = sum(len(t) for t in data)
+    n_total = int(fit.x.size)
+    cov, fisher = _covariance(fit, param, n_data - n_total)
+    std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
+    denominator = np.where(std_free > 0, std_free, 1.0)
+    correlation = cov / np.outer(denominator, denominator)
+    std = {n: 0.0 for n in values}
+    std.update(dict(zip(param.free, std_free.tolist())))
+    joint = joint_of(param.physical(shared), layout)
+    trials = [
+        _trial_report(t, p, joint, z, layout.substeps) for t, p, z in zip(data, problems, parts)
+    ]
+    rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
+    for r in trials:
+        r.pop("_errors")
+    warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
+    if "stribeck_velocity" in param.free:
+        i = param.free.index("stribeck_velocity")
+        if std_free[i] > 0.5 * values["stribeck_velocity"]:
+            warnings.append(
+                "stribeck_velocity is not identifiable from these data (std "
+                f"{std_free[i]:.3g} > half its value): excite lower velocities"
+            )
+    if not fit.success:
+        warnings.append(f"the {model} fit did not converge: {fit.message}")
+    return ModelFit(
+        friction=model,
+        names=param.free,
+        values=values,
+        std=std,
+        covariance=cov,
+        correlation=correlation,
+        fixed=dict(fixed),
+        start={n: float(v) for n, v in start.items()},
+        trials=trials,
+        criteria=_selection.information_criteria(rss, n_data, n_total),
+        warnings=warnings,
+        optimiser={"method": "levenberg_marquardt", "status": fit.message,
+                   "success": fit.success, "iterations": fit.steps},
+    )
+
+
+def _trial_report(t: TrialData, problem: TrialProblem, joint, z, substeps) -> dict:
+    trajectory, nuisance = simulate_problem(joint, z, problem, substeps)
+    predicted = _unsegment(np.asarray(trajectory.position), len(t))
+    predicted = predicted + float(nuisance["position_offset"])
+    noise = float(problem.noise)
+    report = {
+        "name": t.name,
+        "kind": t.kind,
+        "samples": len(t),
+        "segments": problem.segments,
+        "gravity": t.gravity,
+        "initial_position": float(nuisance["initial_position"][0]),
+        "initial_velocity": float(nuisance["initial_velocity"][0]),
+        "position_offset": float(nuisance["position_offset"]),
+        "metrics": _metrics.fit_metrics(t.position, predicted, noise),
+        "_errors": (t.position - predicted) / noise,
+    }
+    fine, _ = simulate_problem(joint, z, problem, 2 * substeps)
+    change = _unsegment(np.asarray(fine.position), len(t)) - predicted
+    report["substep_sensitivity"] = float(np.sqrt(np.mean(change**2))) / noise
+    return report
+
+
+def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
+    """[segments, ticks + 1] overlapping rows back to [time]."""
+    flat = np.concatenate([rows[:, :-1].ravel(), rows[-1, -1:]])
+    return flat[:n]
+
+
+def _validate(chosen: ModelFit, t: TrialData, joint: str, options: _Options) -> dict:
+    """Score a held-out trial: the identified parameters, only the initial states fitted."""
+    names = tuple(chosen.values)
+    param = parameterise(names, chosen.values, always_fixed=chosen.values)
+    problems = _problems([t], joint, options, offsets=False)
+    layout = Layout(chosen.friction, joint, options.substeps, (problems[0].nuisance_size,))
+    fit = fit_output_error(np.zeros(layout.sizes[0]), param, tuple(problems), layout)
+    shared, parts = split(jnp.asarray(fit.x), param, layout)
+    report = _trial_report(
+        t, problems[0], joint_of(param.physical(shared), layout), parts[0], options.substeps
+    )
+    report.pop("_errors")
+    return report
+
+
+# -- MODEL.json --------------------------------------------------------------------------------
+
+
+def result_document(result: IdentifyResult) -> dict[str, Any]:
+    """MODEL.json: readable by `diffsim.load_model` and `diffsim simulate`."""
+    fit = result.chosen
+    parameters = {}
+    for name, value in fit.values.items():
+        std = fit.std[name]
+        entry = {
+            "value": value,
+            "unit": parameter_unit(name, result.joint),
+            "std": std,
+            "ci95": [value - Z95 * std, value + Z95 * std],
+        }
+        if name in fit.fixed:
+            entry["fixed"] = True
+        parameters[name] = entry
+    document: dict[str, Any] = {
+        "version": VERSION,
+        "joint": result.joint,
+        "friction": fit.friction,
+        "parameters": parameters,
+        "free": list(fit.names),
+        "correlation": _finite(fit.correlation),
+        "covariance": _finite(fit.covariance),
+        "trials": fit.trials,
+        "validation": result.validation,
+        "optimiser": fit.optimiser,
+        "equation_error_start": fit.start,
+        "criteria": {m: f.criteria for m, f in result.fits.items()},
+        "warnings": fit.warnings,
+        "notes": result.notes,
+        "wall_time": result.wall_time,
+    }
+    if result.frequency_response:
+        document["frequency_response"] = result.frequency_response
+    if result.controller is not None:
+        document["controller"] = result.controller
+    return _json_safe(document)
+
+
+def _finite(matrix: np.ndarray) -> list[list[float]]:
+    return [[float(v) if math.isfinite(v) else None for v in row] for row in np.asarray(matrix)]
+
+
+def _json_safe(value):
+    """NaN and inf become null (JSON has neither)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value

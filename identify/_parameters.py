@@ -1,0 +1,202 @@
+"""Which parameters a fit frees, and the smooth transforms that keep them in bounds.
+
+The optimiser works on an unconstrained vector `x`; each free physical parameter p is
+
+    p = s exp(x)                       positive (inertia, stribeck_velocity, bristle_stiffness, gravity)
+    p = s softplus(x) / log 2          non-negative (damping, coulomb, static, bristle_damping)
+    p = p0 + s x                       signed (offset, gravity_angle)
+    p = lo + (hi - lo) sigmoid(x)      with `--bounds NAME=LO:HI`
+
+with s the starting value's magnitude, so every x starts near 0 with a comparable scale (the
+Levenberg-Marquardt damping is isotropic in x). Covariances are mapped back by the chain rule
+dp/dx.
+
+What is free depends on the friction model and on what the trials can tell:
+
+- `inertia`, `damping` and the friction model's terms always (`diffsim.friction.parameters`);
+  with no trial that applies a torque (free swings only) the inertia cannot be told from a
+  common scale of all torques, so it is fixed to 1 and the rest are ratios to it;
+- `offset` when some trial applies a torque;
+- `gravity` and `gravity_angle` for a rotary joint when some trial has gravity (free swings,
+  or trials whose metadata says `"gravity": true`); chirps are taken to be horizontal, so the
+  gravity term acts only in the trials that have it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from diffsim import InputError, friction
+from diffsim._model import PARAMETER_NAMES
+
+_POSITIVE = ("inertia", "stribeck_velocity", "bristle_stiffness", "gravity")
+_NONNEGATIVE = ("damping", "coulomb", "static", "bristle_damping")
+_LOG2 = math.log(2.0)
+
+
+def physical_names(
+    friction_model: str, *, joint: str, torque: bool, gravity: bool
+) -> tuple[str, ...]:
+    """Every physical parameter a fit of this friction model touches (free or fixed)."""
+    names = ("inertia",) + friction.parameters(friction_model)
+    if torque:
+        names += ("offset",)
+    if gravity and joint == "rotary":
+        names += ("gravity", "gravity_angle")
+    return names
+
+
+def _kind_and_scale(name: str, start: float, bounds) -> tuple[str, float, float]:
+    """(transform kind, scale, center) of a parameter starting at `start`."""
+    if bounds is not None:
+        return "logistic", 1.0, 0.0
+    magnitude = abs(start) if start != 0 else 1.0
+    if name in _POSITIVE:
+        return "log", max(start, 1e-12), 0.0
+    if name in _NONNEGATIVE:
+        return "softplus", max(start, 1e-3 * magnitude, 1e-9), 0.0
+    return "linear", 1.0 if name == "gravity_angle" else magnitude, start
+
+
+def _forward(kind: str, x, scale, center, low, high):
+    if kind == "log":
+        return scale * jnp.exp(x)
+    if kind == "softplus":
+        return scale * jax.nn.softplus(x) / _LOG2
+    if kind == "linear":
+        return center + scale * x
+    return low + (high - low) * jax.nn.sigmoid(x)
+
+
+def _inverse(kind: str, p: float, scale, center, low, high) -> float:
+    if kind == "log":
+        return math.log(p / scale)
+    if kind == "softplus":
+        y = max(p, 1e-12 * scale) * _LOG2 / scale
+        return y + math.log(-math.expm1(-y)) if y < 30 else y
+    if kind == "linear":
+        return (p - center) / scale
+    u = min(max((p - low) / (high - low), 1e-9), 1 - 1e-9)
+    return math.log(u / (1 - u))
+
+
+class Parameterisation(eqx.Module):
+    """The free physical parameters, their transforms, and the fixed ones.
+
+    Names and transform kinds are static; scales, centres, bounds and fixed values are array
+    leaves, so fits from different starting points share one compiled function.
+    """
+
+    free: tuple[str, ...] = eqx.field(static=True)
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    fixed: tuple[str, ...] = eqx.field(static=True)
+    scale: Float[Array, " free"]
+    center: Float[Array, " free"]
+    low: Float[Array, " free"]
+    high: Float[Array, " free"]
+    fixed_values: Float[Array, " fixed"]
+
+    def physical(self, x: Float[Array, " free"]) -> dict:
+        """name -> value (JAX scalars) of every parameter, from the unconstrained vector."""
+        values = {
+            n: _forward(k, x[i], self.scale[i], self.center[i], self.low[i], self.high[i])
+            for i, (n, k) in enumerate(zip(self.free, self.kinds))
+        }
+        values.update({n: self.fixed_values[i] for i, n in enumerate(self.fixed)})
+        return values
+
+    def internal(self, values: Mapping[str, float]) -> np.ndarray:
+        """The unconstrained vector of physical `values` [free]."""
+        a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
+        return np.array(
+            [
+                _inverse(k, float(values[n]), *(float(v[i]) for v in a))
+                for i, (n, k) in enumerate(zip(self.free, self.kinds))
+            ]
+        )
+
+    def jacobian(self, x) -> np.ndarray:
+        """dp/dx of the free parameters, the diagonal of the transform's Jacobian [free]."""
+        x = jnp.asarray(x)
+        tangent = jax.jvp(lambda x: jnp.stack(list(self.physical(x).values())[: len(self.free)]),
+                          (x,), (jnp.ones_like(x),))[1]
+        return np.asarray(tangent)
+
+
+def parameterise(
+    names: tuple[str, ...],
+    start: Mapping[str, float],
+    *,
+    fix: Mapping[str, float] | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    always_fixed: Mapping[str, float] | None = None,
+) -> Parameterisation:
+    """Free every name in `names` not fixed; `start` gives the initial values."""
+    fix = dict(fix or {})
+    bounds = dict(bounds or {})
+    for name in list(fix) + list(bounds):
+        if name not in PARAMETER_NAMES:
+            raise InputError(f"unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})")
+    for name, (lo, hi) in bounds.items():
+        if not lo < hi:
+            raise InputError(f"--bounds {name}={lo}:{hi}: LO must be below HI")
+        if name in fix:
+            raise InputError(f"parameter {name!r} is both fixed and bounded")
+    fixed = dict(always_fixed or {})
+    fixed.update(fix)
+    free = tuple(n for n in names if n not in fixed)
+    kinds, scale, center, low, high = [], [], [], [], []
+    for n in free:
+        lo, hi = bounds.get(n, (0.0, 0.0))
+        kind, s, c = _kind_and_scale(n, float(start[n]), bounds.get(n))
+        kinds.append(kind)
+        scale.append(s)
+        center.append(c)
+        low.append(lo)
+        high.append(hi)
+    names_fixed = tuple(sorted(fixed))
+    return Parameterisation(
+        free,
+        tuple(kinds),
+        names_fixed,
+        *(jnp.asarray(np.array(v, dtype=np.float64)) for v in (scale, center, low, high)),
+        jnp.asarray(np.array([fixed[n] for n in names_fixed], dtype=np.float64)),
+    )
+
+
+def parse_assignments(items, what: str) -> dict[str, float]:
+    """`NAME=VALUE` strings (from --fix) into a dict; `InputError` naming the bad one."""
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"{what} {item!r} is not NAME=VALUE with a number") from None
+        if not math.isfinite(out[name.strip()]):
+            raise InputError(f"{what} {item!r}: the value is not finite")
+    return out
+
+
+def parse_bounds(items) -> dict[str, tuple[float, float]]:
+    """`NAME=LO:HI` strings (from --bounds) into a dict."""
+    out = {}
+    for item in items or ():
+        name, sep, rest = item.partition("=")
+        lo, colon, hi = rest.partition(":")
+        try:
+            if not (sep and colon):
+                raise ValueError
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise InputError(f"--bounds {item!r} is not NAME=LO:HI with numbers") from None
+    return out

@@ -1,0 +1,282 @@
+"""sample_posterior(fit) -> Posterior: MCMC from the least-squares optimum, and its outputs.
+
+The chain starts at the output-error optimum of `identify` (walkers drawn from the
+Gauss-Newton approximation about it), samples the log-posterior of `identify._log_posterior`
+with emcee (`identify._mcmc`), and is summarised in physical units:
+
+- MODEL.json: `parameters[name]["posterior"] = {mean, std, q05, q50, q95}` beside the
+  least-squares values, and a top-level "mcmc" key with the diagnostics, the priors, the
+  noise scales and the posterior-predictive bands;
+- MODEL.posterior.npz beside it: `samples` [n, p] in SI units and their `names` [p] (free
+  parameters, then `noise_std.TRIAL`), the nuisance samples, and a thinned per-walker `trace`
+  [steps, walkers, p] for trace plots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from diffsim import InputError
+from diffsim._files import atomic_open
+from diffsim._units import parameter_unit, role_unit
+
+from . import _mcmc, _posterior_predictive, _priors
+from ._log_posterior import (
+    FitProblem,
+    LogPosterior,
+    OutputErrorResiduals,
+    batch_function,
+    laplace,
+    log_posterior,
+    sampled_names,
+)
+
+_TRACE_STEPS = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class Posterior:
+    """Posterior samples in physical units and what the chain says of itself."""
+
+    names: tuple[str, ...]  # free parameters, then noise_std.TRIAL
+    coordinates: tuple[str, ...]  # a name per sampled coordinate of theta
+    units: dict[str, str]
+    samples: np.ndarray  # [n, p] SI units
+    thetas: np.ndarray  # [n, theta] sampled coordinates (unconstrained, nuisance, log scales)
+    log_prob: np.ndarray  # [n]
+    trace: np.ndarray  # [steps, walkers, p] thinned whole chain (burn-in included), SI units
+    trace_steps: np.ndarray  # [steps] step index of each trace row
+    chain: _mcmc.Chain
+    priors: dict[str, _priors.PriorSpec]
+    likelihood: _priors.Likelihood
+    predictive: dict[str, dict]
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """name -> {mean, std, q05, q50, q95}."""
+        q = np.quantile(self.samples, (0.05, 0.5, 0.95), axis=0)
+        mean, std = self.samples.mean(0), self.samples.std(0, ddof=1)
+        return {
+            n: {
+                "mean": float(mean[i]),
+                "std": float(std[i]),
+                "q05": float(q[0, i]),
+                "q50": float(q[1, i]),
+                "q95": float(q[2, i]),
+            }
+            for i, n in enumerate(self.names)
+        }
+
+
+def samples_path(model_path: str | os.PathLike) -> Path:
+    """MODEL.json -> MODEL.posterior.npz (beside it)."""
+    path = Path(model_path)
+    return path.with_name(path.stem + ".posterior.npz")
+
+
+def checkpoint_path(model_path: str | os.PathLike) -> Path:
+    """MODEL.json -> MODEL.mcmc-checkpoint.npz (beside it)."""
+    path = Path(model_path)
+    return path.with_name(path.stem + ".mcmc-checkpoint.npz")
+
+
+def _initial_ensemble(
+    posterior: LogPosterior, theta: np.ndarray, walkers: int, rng: np.random.Generator, log_prob
+) -> np.ndarray:
+    """Walkers from N(theta, Laplace covariance); any that land where the posterior is zero
+    (outside a prior, a diverging simulation) are drawn again, closer."""
+    cov = laplace(posterior, theta)
+    w, v = np.linalg.eigh(0.5 * (cov + cov.T))
+    root = v * np.sqrt(np.clip(w, 0.0, None))
+    ensemble = theta + rng.standard_normal((walkers, theta.size)) @ root.T
+    for shrink in 0.5 ** np.arange(1, 20):
+        bad = ~np.isfinite(log_prob(ensemble))
+        if not bad.any():
+            return ensemble
+        ensemble[bad] = theta + shrink * rng.standard_normal((int(bad.sum()), theta.size)) @ root.T
+    raise InputError("the posterior is zero about the least-squares optimum: check the priors")
+
+
+def _priors_of(posterior_names, values, std, param, priors_file):
+    bounds = {
+        n: (float(param.low[i]), float(param.high[i]))
+        for i, (n, k) in enumerate(zip(param.free, param.kinds, strict=True))
+        if k == "logistic"
+    }
+    specs = _priors.default_priors(posterior_names, values, std, bounds)
+    likelihood = _priors.Likelihood()
+    if priors_file is not None:
+        overrides, chosen = _priors.read_priors(priors_file)
+        specs = _priors.merge_priors(specs, overrides, values, path=priors_file)
+        likelihood = chosen or likelihood
+    return specs, likelihood
+
+
+def sample_posterior(
+    problem: FitProblem,
+    *,
+    trial_names: tuple[str, ...],
+    std: dict[str, float] | None = None,
+    priors: str | os.PathLike | None = None,
+    walkers: int | None = None,
+    steps: int | str = 2000,
+    seed: int = 0,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    predictive_draws: int = 200,
+    say: Callable[[str], None] = print,
+) -> Posterior:
+    """Sample the posterior of an output-error fit with emcee.
+
+    Args:
+        problem: the optimum and layout the least-squares fit kept (`ModelFit.problem`).
+        trial_names: the name of each trial (channel) of the problem, in order.
+        std: least-squares standard deviations (they size the default priors).
+        priors: a PRIORS.toml (`identify._priors`) overriding the defaults.
+        walkers: ensemble size (default max(32, 2 x dimensions + 2), even).
+        steps: chain length, counting a resumed part, or "auto" (until 50 tau).
+        seed: for the walkers' start and emcee's moves.
+        checkpoint: `.npz` saved every 100 steps, on Ctrl-C and at the end.
+        resume: continue the chain in `checkpoint`.
+        progress: a rich progress bar.
+        predictive_draws: posterior draws simulated for the predictive bands.
+    """
+    param, layout = problem.param, problem.layout
+    residuals = OutputErrorResiduals(tuple(problem.problems), layout)
+    k = len(param.free)
+    x = np.asarray(problem.x, dtype=np.float64)
+    data, _ = residuals(param.physical(jnp.asarray(x[:k])), jnp.asarray(x[k:]))
+    channel, mask, noise = residuals.channels()
+    rss = np.bincount(channel, weights=mask * np.asarray(data) ** 2)
+    rms = np.sqrt(rss / np.maximum(np.bincount(channel, weights=mask), 1.0))
+    u = np.log(np.maximum(rms, 1e-6))
+    names = sampled_names(param, trial_names)
+    values = {n: float(param.physical(jnp.asarray(x[:k]))[n]) for n in param.free}
+    values.update({names[k + c]: float(noise[c] * rms[c]) for c in range(len(trial_names))})
+    specs, likelihood = _priors_of(names, values, std or {}, param, priors)
+    posterior = log_posterior(
+        param, residuals, _priors.prior([specs[n] for n in names]), likelihood, sum(layout.sizes)
+    )
+    theta = np.concatenate([x, u])
+    dims = theta.size
+    walkers = walkers or 2 * max(16, dims + 1)
+    if walkers < 2 * dims or walkers % 2:
+        raise InputError(f"--walkers {walkers} must be even and at least 2 x {dims} dimensions")
+    log_prob = batch_function(posterior, walkers // 2)
+    rng = np.random.default_rng(seed)
+    initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
+    coordinates = _coordinate_names(names, k, dims)
+    chain = _mcmc.run_chain(
+        log_prob,
+        initial,
+        names=coordinates,
+        steps=steps,
+        seed=seed,
+        checkpoint=checkpoint,
+        resume=resume,
+        progress=progress,
+        say=say,
+    )
+    thetas = chain.samples()
+    physical = jax.jit(jax.vmap(posterior.physical))
+    samples = np.asarray(physical(jnp.asarray(thetas)))
+    trace_rows = np.unique(
+        np.linspace(0, chain.steps - 1, min(_TRACE_STEPS, chain.steps)).astype(int)
+    )
+    trace = np.asarray(physical(jnp.asarray(chain.chain[trace_rows].reshape(-1, dims))))
+    draws = thetas[rng.choice(len(thetas), size=min(predictive_draws, len(thetas)), replace=False)]
+    lengths = [int(np.count_nonzero(np.asarray(p.weight))) for p in problem.problems]
+    periods = [p.inputs.sample_period for p in problem.problems]
+    predictive = _posterior_predictive.predictive_bands(
+        posterior, draws, names=trial_names, lengths=lengths, sample_periods=periods, rng=rng
+    )
+    kept_log_prob = chain.log_prob[chain.burn :: chain.thin].reshape(-1)
+    joint = layout.joint
+    return Posterior(
+        names=names,
+        coordinates=tuple(coordinates),
+        units={n: _unit(n, joint) for n in names},
+        samples=samples,
+        thetas=thetas,
+        log_prob=kept_log_prob,
+        trace=trace.reshape(len(trace_rows), chain.walkers, len(names)),
+        trace_steps=trace_rows,
+        chain=chain,
+        priors=specs,
+        likelihood=likelihood,
+        predictive=predictive,
+    )
+
+
+def _unit(name: str, joint: str) -> str:
+    if name.startswith(_priors.NOISE_PREFIX):
+        return role_unit("position", joint)
+    return parameter_unit(name, joint)
+
+
+def _coordinate_names(names, k: int, dims: int) -> list[str]:
+    """A name per sampled coordinate: parameters (as transformed), nuisance, log noise scales."""
+    channels = list(names[k:])
+    nuisance = [f"nuisance[{i}]" for i in range(dims - k - len(channels))]
+    return list(names[:k]) + nuisance + [f"log {n}" for n in channels]
+
+
+def posterior_document(
+    document: dict[str, Any], posterior: Posterior, *, samples_file: str | os.PathLike
+) -> dict[str, Any]:
+    """MODEL.json with the posterior beside the least-squares values, and the "mcmc" key."""
+    document = dict(document)
+    parameters = {n: dict(e) for n, e in document["parameters"].items()}
+    summary = posterior.summary()
+    for name, stats in summary.items():
+        if name in parameters:
+            parameters[name]["posterior"] = stats
+    document["parameters"] = parameters
+    diagnostics = posterior.chain.diagnostics(posterior.coordinates)
+    # Report tau and ESS of the physical parameters and noise scales, not of the nuisance.
+    physical = [i for i, c in enumerate(posterior.coordinates) if not c.startswith("nuisance[")]
+    for key, values in (
+        ("autocorrelation_time", posterior.chain.tau),
+        ("effective_sample_size", posterior.chain.ess),
+    ):
+        diagnostics[key] = {
+            n: float(values[i]) for n, i in zip(posterior.names, physical, strict=True)
+        }
+    noise = [n for n in posterior.names if n.startswith(_priors.NOISE_PREFIX)]
+    diagnostics.update(
+        {
+            "likelihood": posterior.likelihood.as_dict(),
+            "priors": {n: posterior.priors[n].as_dict() for n in posterior.names},
+            "noise_std": {n.removeprefix(_priors.NOISE_PREFIX): summary[n] for n in noise},
+            "min_effective_sample_size": float(np.min(posterior.chain.ess[physical])),
+            "samples_file": Path(samples_file).name,
+            "predictive": posterior.predictive,
+        }
+    )
+    document["mcmc"] = diagnostics
+    return document
+
+
+def write_samples(path: str | os.PathLike, posterior: Posterior, *, force: bool = False) -> None:
+    """The compressed `.npz` of samples, atomically: `samples` [n, p] and `names` [p] (SI
+    units), `units`, `log_prob` [n], `thetas` [n, theta] and `trace` [steps, walkers, p]."""
+    with atomic_open(path, "wb", force=force) as f:
+        np.savez_compressed(
+            f,
+            samples=posterior.samples,
+            names=np.array(posterior.names),
+            units=np.array([posterior.units[n] for n in posterior.names]),
+            log_prob=posterior.log_prob,
+            thetas=posterior.thetas,
+            trace=posterior.trace,
+            trace_steps=posterior.trace_steps,
+            burn_in=np.array(posterior.chain.burn),
+        )
