@@ -45,6 +45,8 @@ _ROLE_UNITS: dict[str, tuple[str, str]] = {
     "external": ("N m", "N"),
     "current": ("A", "A"),
     "voltage": ("V", "V"),
+    "grf": ("N", "N"),
+    "phase": ("1", "1"),
 }
 
 ROLES = tuple(_ROLE_UNITS)
