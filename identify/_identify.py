@@ -35,6 +35,7 @@ from . import _metrics, _selection
 from ._data import TrialData, check_joint, initial_state, noise_scale, trial_data
 from ._equation_error import default_cutoff, equation_error, filtered_states
 from ._frequency_response import fit_first_order, frequency_response
+from ._log_posterior import FitProblem
 from ._output_error import (
     Layout,
     OutputErrorFit,
@@ -46,6 +47,7 @@ from ._output_error import (
     trial_problem,
 )
 from ._parameters import Parameterisation, parameterise, physical_names
+from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 Z95 = 1.959963984540054
@@ -67,6 +69,8 @@ class ModelFit:
     criteria: dict[str, float]
     warnings: list[str]
     optimiser: dict[str, Any]
+    # The optimum and its layout, where `identify.sample_posterior` starts its chain.
+    problem: FitProblem | None = dataclasses.field(default=None, repr=False, compare=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,10 +210,11 @@ def _notes(data: Sequence[TrialData], fix: Mapping[str, float]) -> list[str]:
 def _chirp_response(t: TrialData) -> dict:
     velocity = np.gradient(t.position, t.sample_period)
     fr = frequency_response(t.torque, velocity, t.sample_period)
+    measured = {"measured": response_trace(fr.frequency, fr.response, fr.coherence)}
     try:
-        return fit_first_order(fr).as_dict()
+        return fit_first_order(fr).as_dict() | measured
     except ValueError as e:
-        return {"error": str(e)}
+        return {"error": str(e)} | measured
 
 
 def _shared_controller(data: Sequence[TrialData]) -> dict | None:
@@ -353,6 +358,7 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         warnings=warnings,
         optimiser={"method": "levenberg_marquardt", "status": fit.message,
                    "success": fit.success, "iterations": fit.steps},
+        problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
     )
 
 
@@ -372,6 +378,7 @@ def _trial_report(t: TrialData, problem: TrialProblem, joint, z, substeps) -> di
         "position_offset": float(nuisance["position_offset"]),
         "metrics": _metrics.fit_metrics(t.position, predicted, noise),
         "_errors": (t.position - predicted) / noise,
+        "trace": fit_trace(t.position, predicted, t.sample_period),
     }
     fine, _ = simulate_problem(joint, z, problem, 2 * substeps)
     change = _unsegment(np.asarray(fine.position), len(t)) - predicted
