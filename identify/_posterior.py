@@ -18,7 +18,7 @@ import dataclasses
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
@@ -39,7 +39,11 @@ from ._log_posterior import (
     sampled_names,
 )
 
+if TYPE_CHECKING:
+    from ._identify import ModelFit
+
 _TRACE_STEPS = 1000
+_NUISANCE = "nuisance:"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +123,16 @@ def _priors_of(posterior_names, values, std, param, priors_file):
     return specs, likelihood
 
 
-def sample_posterior(
+def sample_posterior(fit: ModelFit, **options) -> Posterior:
+    """Sample the posterior of one fitted model (`IdentifyResult.chosen`) with emcee; the
+    options are those of `sample_problem`."""
+    if fit.problem is None:
+        raise ValueError("this ModelFit keeps no optimum to start a chain from")
+    names = tuple(t["name"] for t in fit.trials)
+    return sample_problem(fit.problem, trial_names=names, std=fit.std, **options)
+
+
+def sample_problem(
     problem: FitProblem,
     *,
     trial_names: tuple[str, ...],
@@ -134,7 +147,7 @@ def sample_posterior(
     predictive_draws: int = 200,
     say: Callable[[str], None] = print,
 ) -> Posterior:
-    """Sample the posterior of an output-error fit with emcee.
+    """Sample the posterior of an output-error problem with emcee.
 
     Args:
         problem: the optimum and layout the least-squares fit kept (`ModelFit.problem`).
@@ -173,7 +186,7 @@ def sample_posterior(
     log_prob = batch_function(posterior, walkers // 2)
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
-    coordinates = _coordinate_names(names, k, dims)
+    coordinates = _coordinate_names(names, problem.problems, trial_names)
     chain = _mcmc.run_chain(
         log_prob,
         initial,
@@ -222,11 +235,16 @@ def _unit(name: str, joint: str) -> str:
     return parameter_unit(name, joint)
 
 
-def _coordinate_names(names, k: int, dims: int) -> list[str]:
+def _coordinate_names(names, problems, trial_names) -> list[str]:
     """A name per sampled coordinate: parameters (as transformed), nuisance, log noise scales."""
-    channels = list(names[k:])
-    nuisance = [f"nuisance[{i}]" for i in range(dims - k - len(channels))]
-    return list(names[:k]) + nuisance + [f"log {n}" for n in channels]
+    k = len(names) - len(trial_names)
+    nuisance = []
+    for problem, trial in zip(problems, trial_names, strict=True):
+        for what in ("initial_position", "initial_velocity"):
+            nuisance += [f"{_NUISANCE}{trial}.{what}[{s}]" for s in range(problem.segments)]
+        if problem.position_offset:
+            nuisance.append(f"{_NUISANCE}{trial}.position_offset")
+    return list(names[:k]) + nuisance + [f"log {n}" for n in names[k:]]
 
 
 def posterior_document(
@@ -242,7 +260,7 @@ def posterior_document(
     document["parameters"] = parameters
     diagnostics = posterior.chain.diagnostics(posterior.coordinates)
     # Report tau and ESS of the physical parameters and noise scales, not of the nuisance.
-    physical = [i for i, c in enumerate(posterior.coordinates) if not c.startswith("nuisance[")]
+    physical = [i for i, c in enumerate(posterior.coordinates) if not c.startswith(_NUISANCE)]
     for key, values in (
         ("autocorrelation_time", posterior.chain.tau),
         ("effective_sample_size", posterior.chain.ess),

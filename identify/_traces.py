@@ -53,6 +53,6 @@ def response_trace(
     return {
         "frequency": _rounded(f, 6),
         "magnitude_db": _rounded(20 * np.log10(np.abs(h)), 6),
-        "phase_deg": _rounded(np.degrees(np.unwrap(np.angle(h))), 6),
+        "phase_deg": _rounded(np.degrees(np.angle(h)), 6),
         "coherence": _rounded(c, 4),
     }

@@ -1,0 +1,91 @@
+"""`diffsim report MODEL.json [--gains GAINS.json] -o report.html`: one self-contained page."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "write a self-contained HTML report of an identified model (and its tuned gains)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", metavar="MODEL.json", help="from diffsim identify")
+    parser.add_argument("--gains", metavar="GAINS.json", help="from diffsim tune: a gains section")
+    parser.add_argument("-o", "--output", required=True, metavar="report.html")
+    parser.add_argument("--force", action="store_true", help="replace an existing output")
+
+
+def _read_json(path, what: str) -> dict:
+    import json
+    from pathlib import Path
+
+    from .._errors import InputError
+
+    try:
+        document = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError("no such file", path=path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"not valid JSON ({e})", path=path) from None
+    if not isinstance(document, dict):
+        raise InputError(f"a {what} file must hold a JSON object", path=path)
+    return document
+
+
+def _samples(model_path, document: dict):
+    """The posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if absent."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from .._errors import InputError
+
+    name = document.get("mcmc", {}).get("samples_file")
+    if not name:
+        return None
+    path = Path(model_path).with_name(name)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError) as e:
+        raise InputError(f"not a readable samples file ({e})", path=path) from None
+
+
+def _gains(path, document: dict):
+    from identify._report import gains_section
+
+    gains = _read_json(path, "gains")
+    values = {n: e.get("value") for n, e in document["parameters"].items()}
+    kp = gains.get("gains", {}).get("kp", {}).get("value")
+    kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
+    rate = gains.get("sample_rate")
+    regions = None
+    if kp is not None and rate and values.get("inertia") and values.get("damping") is not None:
+
+        def regions():
+            import tune
+
+            return tune.regions_figure(
+                values["inertia"], values["damping"], 1.0 / rate, kp=kp, kd=kd
+            )
+
+    return gains_section(gains, regions)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .._errors import InputError
+    from .._files import atomic_open, check_writable
+
+    check_writable(args.output, force=args.force)
+    document = _read_json(args.model, "model")
+    if not isinstance(document.get("parameters"), dict) or not document["parameters"]:
+        raise InputError("'parameters' must be a non-empty object", path=args.model)
+    from identify._report import model_report
+
+    gains = _gains(args.gains, document) if args.gains else None
+    html = model_report(document, samples=_samples(args.model, document), gains=gains)
+    with atomic_open(args.output, "w", force=args.force) as f:
+        f.write(html)
+    print(f"wrote {args.output}")
+    return 0

@@ -1,0 +1,344 @@
+"""model_report(MODEL.json, posterior samples) -> HTML: what a person reads first, then numbers.
+
+Sections, in order: a summary table (value, unit, std, intervals, identifiable or not) and
+every warning; fit overlays with residuals per trial and per validation trial; the Bode plot
+of each chirp; the posterior (diagnostics, corner, traces, predictive bands); the
+model-selection table; the gains (when given); the remaining numbers.
+
+Everything is drawn from MODEL.json (decimated traces, frequency responses: `identify._traces`)
+and the `.npz` of samples, so the report needs neither the recordings nor JAX.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from diffsim._report import Image, Paragraph, Section, Table, Warnings, render
+
+from . import _figures as F
+from ._selection import CORRELATION_LIMIT
+
+_CORNER_MAX = 8
+
+
+def _g(value, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+def _image(figure, caption: str) -> Image:
+    return Image(F.png(figure), caption=caption)
+
+
+def identifiability(document: Mapping[str, Any]) -> dict[str, str]:
+    """name -> "yes", "fixed" or "no (why)" for each parameter."""
+    free = list(document.get("free", []))
+    correlation = document.get("correlation") or []
+    out = {}
+    for name, entry in document["parameters"].items():
+        if entry.get("fixed"):
+            out[name] = "fixed"
+            continue
+        value, std = entry.get("value"), entry.get("std")
+        reasons = []
+        if name in free and correlation:
+            i = free.index(name)
+            for j, other in enumerate(free):
+                rho = correlation[i][j]
+                if j != i and rho is not None and abs(rho) > CORRELATION_LIMIT:
+                    reasons.append(f"correlation {rho:+.2f} with {other}")
+        spread = entry.get("posterior", {}).get("std", std)
+        if spread is None or (value and spread > 0.5 * abs(value)):
+            reasons.append("std above half the value")
+        out[name] = "no (" + "; ".join(reasons) + ")" if reasons else "yes"
+    return out
+
+
+def summary_table(document: Mapping[str, Any]) -> Table:
+    posterior = any("posterior" in e for e in document["parameters"].values())
+    header = ["parameter", "value", "unit", "std", "95 % interval (least squares)"]
+    if posterior:
+        header += ["posterior mean", "posterior std", "90 % credible interval"]
+    header.append("identifiable")
+    ok = identifiability(document)
+    rows = []
+    for name, e in document["parameters"].items():
+        ci = e.get("ci95") or [None, None]
+        row = [
+            name,
+            _g(e["value"], 6),
+            e.get("unit", ""),
+            _g(e.get("std")),
+            f"[{_g(ci[0])}, {_g(ci[1])}]",
+        ]
+        if posterior:
+            p = e.get("posterior")
+            row += (
+                [_g(p["mean"], 6), _g(p["std"]), f"[{_g(p['q05'])}, {_g(p['q95'])}]"]
+                if p
+                else ["-", "-", "-"]
+            )
+        rows.append(row + [ok[name]])
+    return Table(header, rows, caption="identified parameters (SI units)")
+
+
+def _metrics_table(document) -> Table:
+    header = [
+        "trial",
+        "kind",
+        "role",
+        "samples",
+        "fit [%]",
+        "RMSE",
+        "relative error [%]",
+        "Ljung-Box p (whiteness)",
+    ]
+    rows = []
+    for role, trials in (
+        ("fitted", document.get("trials", [])),
+        ("validation", document.get("validation", [])),
+    ):
+        for t in trials:
+            m = t.get("metrics", {})
+            rows.append(
+                [
+                    t["name"],
+                    t.get("kind", ""),
+                    role,
+                    t.get("samples", ""),
+                    _g(m.get("fit_percent")),
+                    _g(m.get("rmse")),
+                    _g(m.get("relative_error_percent")),
+                    _g(m.get("ljung_box", {}).get("p_value"), 3),
+                ]
+            )
+    return Table(header, rows, caption="fit metrics of the simulated position")
+
+
+def all_warnings(document: Mapping[str, Any]) -> list[str]:
+    """Every warning of the fit and of the chain, then the notes."""
+    out = list(document.get("warnings", []))
+    out += [f"MCMC: {w}" for w in document.get("mcmc", {}).get("warnings", [])]
+    out += [f"note: {n}" for n in document.get("notes", [])]
+    return out
+
+
+def _overlays(document, unit: str) -> list:
+    blocks = []
+    predictive = document.get("mcmc", {}).get("predictive", {})
+    for role, trials in (
+        ("trial", document.get("trials", [])),
+        ("validation trial", document.get("validation", [])),
+    ):
+        for t in trials:
+            if "trace" not in t:
+                blocks.append(Paragraph(f"{role} {t['name']}: no trace stored in MODEL.json"))
+                continue
+            band = predictive.get(t["name"]) if role == "trial" else None
+            figure = F.fit_overlay(
+                t["trace"], title=f"{role} {t['name']} ({t.get('kind', '')})", unit=unit, band=band
+            )
+            blocks.append(
+                _image(
+                    figure, f"{role} {t['name']}: measured and simulated position, residual below"
+                )
+            )
+    return blocks
+
+
+def _bode(document) -> list:
+    blocks = []
+    values = {n: e["value"] for n, e in document["parameters"].items()}
+    for name, fr in document.get("frequency_response", {}).items():
+        if "measured" not in fr:
+            continue
+        fit = fr if "inertia" in fr else None
+        figure = F.bode(
+            fr["measured"],
+            title=f"chirp {name}: torque to velocity",
+            inertia=values.get("inertia"),
+            damping=values.get("damping"),
+            first_order=fit,
+        )
+        blocks.append(
+            _image(
+                figure,
+                f"{name}: measured frequency response (H1) against the "
+                "identified linear part, coherence below",
+            )
+        )
+        if fit:
+            blocks.append(
+                Paragraph(
+                    f"first-order fit over {_g(fr['band_hz'][0])} to {_g(fr['band_hz'][1])} Hz: "
+                    f"J = {_g(fr['inertia'])}, b = {_g(fr['damping'])}, DC gain "
+                    f"{_g(fr['dc_gain_db'])} dB, corner {_g(fr['corner_frequency'])} rad/s"
+                )
+            )
+    return blocks
+
+
+def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
+    mcmc = document["mcmc"]
+    names = [str(n) for n in samples["names"]] if samples is not None else []
+    tau, ess = mcmc.get("autocorrelation_time", {}), mcmc.get("effective_sample_size", {})
+    blocks = [
+        Paragraph(
+            f"emcee ensemble sampler: {mcmc['walkers']} walkers, {mcmc['steps']} steps, "
+            f"burn-in {mcmc['burn_in']} discarded, thinned by {mcmc['thin']}: "
+            f"{mcmc['samples']} samples; mean acceptance fraction "
+            f"{mcmc['acceptance_fraction']:.2f}; likelihood {mcmc['likelihood']['noise']}; "
+            f"{mcmc['steps_per_autocorrelation_time']:.0f} steps per autocorrelation time "
+            f"(at least 50 wanted)."
+        ),
+        Table(
+            ["parameter", "autocorrelation time [steps]", "effective samples", "prior"],
+            [
+                [n, _g(tau.get(n)), _g(ess.get(n)), _prior_text(mcmc.get("priors", {}).get(n))]
+                for n in tau
+            ],
+            caption="chain diagnostics",
+        ),
+    ]
+    if samples is None:
+        return blocks + [
+            Paragraph(
+                f"samples file {mcmc.get('samples_file')} not found: no corner or trace plots"
+            )
+        ]
+    values = {n: e["value"] for n, e in document["parameters"].items()}
+    shown = names[:_CORNER_MAX]
+    reference = [values.get(n, math.nan) for n in shown]
+    blocks.append(
+        _image(
+            F.corner(samples["samples"][:, : len(shown)], shown, reference=reference),
+            "posterior corner plot (orange: least-squares values; dotted: 5 and 95 % quantiles)",
+        )
+    )
+    blocks.append(
+        _image(
+            F.trace_plot(
+                samples["trace"], samples["trace_steps"], names, burn=int(mcmc["burn_in"])
+            ),
+            "trace plots",
+        )
+    )
+    unit = "m" if document.get("joint") == "prismatic" else "rad"
+    traces = {t["name"]: t.get("trace") for t in document.get("trials", [])}
+    for name, band in mcmc.get("predictive", {}).items():
+        blocks.append(
+            _image(
+                F.predictive(band, traces.get(name), title=name, unit=unit),
+                f"{name}: posterior predictive bands",
+            )
+        )
+    return blocks
+
+
+def _prior_text(spec) -> str:
+    if not spec:
+        return "-"
+    args = ", ".join(f"{k}={_g(v)}" for k, v in spec.items() if k != "distribution")
+    return f"{spec['distribution']}({args})"
+
+
+def _numbers(document) -> list:
+    blocks = []
+    free = document.get("free", [])
+    if free and document.get("correlation"):
+        rows = [
+            [n] + [_g(v, 3) for v in row]
+            for n, row in zip(free, document["correlation"], strict=True)
+        ]
+        blocks.append(
+            Table([""] + free, rows, caption="correlation of the least-squares estimates")
+        )
+    optimiser = document.get("optimiser", {})
+    if optimiser:
+        blocks.append(Table(["optimiser", "value"], [[k, str(v)] for k, v in optimiser.items()]))
+    return blocks
+
+
+def model_report(
+    document: Mapping[str, Any],
+    *,
+    samples: Mapping[str, np.ndarray] | None = None,
+    gains: Section | None = None,
+    title: str | None = None,
+) -> str:
+    """The HTML page of a MODEL.json (with its posterior samples, and a gains section)."""
+    unit = "m" if document.get("joint") == "prismatic" else "rad"
+    trials = ", ".join(t["name"] for t in document.get("trials", []))
+    intro = (
+        f"{document.get('joint', 'rotary')} joint, {document.get('friction')} friction, "
+        f"fitted to {trials or 'no trials'}"
+    )
+    sections = [
+        Section(
+            "Summary", [Paragraph(intro + "."), summary_table(document), _metrics_table(document)]
+        )
+    ]
+    warnings = all_warnings(document)
+    sections.append(
+        Section("Warnings", [Warnings(warnings) if warnings else Paragraph("no warnings")])
+    )
+    sections.append(Section("Fit overlays", _overlays(document, unit)))
+    bode = _bode(document)
+    if bode:
+        sections.append(Section("Frequency response", bode))
+    if "mcmc" in document:
+        sections.append(Section("Posterior", _posterior(document, samples)))
+    if document.get("criteria"):
+        header, rows = F.selection_table(document["criteria"], document.get("friction", ""))
+        sections.append(
+            Section(
+                "Model selection",
+                [
+                    Table(
+                        header,
+                        rows,
+                        caption=(
+                            "information criteria of each friction model fitted (least BIC chosen)"
+                        ),
+                    )
+                ],
+            )
+        )
+    if gains is not None:
+        sections.append(gains)
+    sections.append(Section("Numbers", _numbers(document)))
+    return render(title or "diffsim model report", sections, subtitle=intro)
+
+
+def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = None) -> Section:
+    """The gains of a GAINS.json: a table, the margins, and the region figure if given."""
+    rows = [
+        [
+            n,
+            _g(g.get("value")),
+            g.get("unit", ""),
+            _g(gains.get("baseline", {}).get(n, {}).get("value")),
+        ]
+        for n, g in gains.get("gains", {}).items()
+    ]
+    blocks: list = [Table(["gain", "tuned", "unit", "baseline"], rows, caption="gains")]
+    for key in ("constraints", "performance", "baseline_performance"):
+        value = gains.get(key)
+        if isinstance(value, Mapping) and value:
+            blocks.append(
+                Table(
+                    [key.replace("_", " "), "value"],
+                    [
+                        [k, _g(v) if isinstance(v, int | float) else str(v)]
+                        for k, v in value.items()
+                    ],
+                )
+            )
+    if regions is not None:
+        blocks.append(_image(regions(), "passive and stable gain regions, the gains marked"))
+    return Section("Gains", blocks)
