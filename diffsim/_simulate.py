@@ -107,6 +107,7 @@ def simulate(
     substeps: int = 10,
     sensor: Sensor | None = None,
     key: PRNGKeyArray | None = None,
+    unroll: int = 1,
 ) -> Trajectory:
     """Simulate a joint under a sampled controller.
 
@@ -119,12 +120,14 @@ def simulate(
         sensor: quantisation and noise of the position the controller and the log see; none
             by default (exact readings).
         key: PRNG key for the sensor noise; without one the sensor adds no noise.
+        unroll: ticks per loop iteration (`lax.scan`'s unroll): on a GPU, several ticks fuse
+            into one kernel and the state stays on chip between them.
 
     Returns:
         The trajectory at the controller ticks.
     """
     emit = lambda tick: (tick.position, tick.velocity, tick.measured_position, tick.command)
-    _, outputs = _rollout(joint, controller, inputs, substeps, sensor, key, emit, None)
+    _, outputs = _rollout(joint, controller, inputs, substeps, sensor, key, emit, None, unroll)
     return Trajectory(inputs.time, *outputs)
 
 
@@ -137,13 +140,15 @@ def simulate_cost(
     substeps: int = 10,
     sensor: Sensor | None = None,
     key: PRNGKeyArray | None = None,
+    unroll: int = 1,
 ) -> Float[Array, ""]:
     """The sum over ticks of `cost(tick)`, accumulated inside the scan.
 
     Nothing per tick is stored, so memory stays flat in the trial's length: this is the form
-    for large batches (a million joints over 20 s) and for tuning objectives.
+    for large batches (a million joints over 20 s) and for tuning objectives. Arguments as
+    `simulate`.
     """
-    total, _ = _rollout(joint, controller, inputs, substeps, sensor, key, None, cost)
+    total, _ = _rollout(joint, controller, inputs, substeps, sensor, key, None, cost, unroll)
     return total
 
 
@@ -160,7 +165,7 @@ class Tick(NamedTuple):
     external: Float[Array, ""]
 
 
-def _rollout(joint, controller, inputs, substeps, sensor, key, emit, cost):
+def _rollout(joint, controller, inputs, substeps, sensor, key, emit, cost, unroll):
     """The scan shared by `simulate` (emit per-tick outputs) and `simulate_cost` (sum)."""
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
@@ -208,7 +213,7 @@ def _rollout(joint, controller, inputs, substeps, sensor, key, emit, cost):
         return (next_plant, controller_state, delay_line, total), out
 
     carry = (plant, controller_state, delay_line, total)
-    (_, _, _, total), outputs = jax.lax.scan(tick, carry, (per_tick, keys))
+    (_, _, _, total), outputs = jax.lax.scan(tick, carry, (per_tick, keys), unroll=unroll)
     return total, outputs
 
 
