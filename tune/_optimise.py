@@ -21,6 +21,7 @@ fraction of samples that satisfy it and which did not.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -129,7 +130,7 @@ def tune(
     human_damping: float = 0.0,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     fraction: float = 0.99,
-    maxiter: int = 60,
+    maxiter: int = 100,
     stability_weight: float = 1e3,
 ) -> TunedGains:
     """Tune a controller's gains for a task.
@@ -152,7 +153,7 @@ def tune(
     Raises:
         diffsim.InputError: no gains are passive with this damping and margin.
     """
-    names = tuple(O.STRUCTURES[structure])
+    gain_names = tuple(O.STRUCTURES[structure])
     period = task.inputs.sample_period
     delay_samples = joint.drive.delay
     delay = delay_samples * period
@@ -165,56 +166,38 @@ def tune(
         )
     box = default_bounds(structure, joint, task, damping - margin)
     box.update(bounds or {})
-    lower = np.array([box[n][0] for n in names])
-    upper = np.array([box[n][1] for n in names])
+    lower = np.array([box[n][0] for n in gain_names])
+    upper = np.array([box[n][1] for n in gain_names])
     scale = np.where(upper > 0, upper, 1.0)
-    a = np.zeros(len(names))
-    a[names.index("kp")] = (period / 2 + delay) * scale[names.index("kp")]
-    a[names.index("kd")] = scale[names.index("kd")]
+    a = np.zeros(len(gain_names))
+    a[gain_names.index("kp")] = (period / 2 + delay) * scale[gain_names.index("kp")]
+    a[gain_names.index("kd")] = scale[gain_names.index("kd")]
     # A hair inside, so rounding never leaves the tuned point on the wrong side.
     c = (damping - margin) * (1 - 1e-9)
     start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
 
+    x_start = np.array([start[n] for n in gain_names]) / scale
+    bounds_s = (jnp.asarray(lower / scale), jnp.asarray(upper / scale))
+    x0 = jnp.asarray(x_start)
+    x, iterations, error, reference = _solve(
+        x0,
+        joints,
+        task,
+        jnp.asarray(scale),
+        jnp.asarray(a),
+        jnp.asarray(c),
+        bounds_s,
+        jnp.asarray(float(human_damping)),
+        structure=structure,
+        maxiter=maxiter,
+        human_stiffness=tuple(float(k) for k in human_stiffness),
+        stability_weight=float(stability_weight),
+    )
+    x, reference = np.asarray(x), float(reference)
+
     def gains_of(x):
-        return dict(zip(names, x * scale, strict=True))
+        return dict(zip(gain_names, x * scale, strict=True))
 
-    def evaluate_all(x, which):
-        controller = O.build_controller(structure, gains_of(x))
-        terms = jax.vmap(lambda j: O.evaluate(j, controller, task))(which)
-        return terms
-
-    def stability_penalty(x):
-        g = gains_of(x)
-
-        def rho(j, kh):
-            return spectral_radius(
-                g["kp"],
-                g["kd"],
-                j.total_inertia,
-                j.total_damping,
-                period,
-                human_stiffness=kh,
-                human_damping=human_damping,
-                delay_samples=delay_samples,
-            )
-
-        radii = jax.vmap(lambda j: jax.vmap(lambda kh: rho(j, kh))(jnp.asarray(human_stiffness)))(
-            joints
-        )
-        return stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
-
-    x_start = np.array([start[n] for n in names]) / scale
-    lo_s, hi_s, a_j = jnp.asarray(lower / scale), jnp.asarray(upper / scale), jnp.asarray(a)
-    projection = jax.jit(lambda x, _: project_halfspace_box(x, a_j, c, lo_s, hi_s))
-    x0 = projection(jnp.asarray(x_start), None)
-    # Normalise by the start's objective so the line search starts at the right scale.
-    reference = float(jnp.mean(evaluate_all(x0, joints)["objective"])) or 1.0
-
-    def fun(x):
-        return (jnp.mean(evaluate_all(x, joints)["objective"]) + stability_penalty(x)) / reference
-
-    solver = jaxopt.ProjectedGradient(fun=fun, projection=projection, maxiter=maxiter, tol=1e-7)
-    x, state = solver.run(x0, hyperparams_proj=None)
     tuned = {n: float(v) for n, v in gains_of(np.asarray(x)).items()}
     report = verify(
         joint,
@@ -242,21 +225,98 @@ def tune(
         sample_period=period,
         kind=joint.kind,
         gains=tuned,
-        baseline={n: float(start[n]) for n in names},
+        baseline={n: float(start[n]) for n in gain_names},
         performance=report["performance"],
         baseline_performance=base_report["performance"],
         constraints=report["constraints"],
         robust=report["robust"],
         optimiser={
             "method": "jaxopt.ProjectedGradient",
-            "iterations": int(state.iter_num),
-            "error": float(state.error),
+            "iterations": int(iterations),
+            "error": float(error),
             "objective_scale": reference,
             "passivity_damping_used": damping,
-            "bounds": {n: list(box[n]) for n in names},
+            "bounds": {n: list(box[n]) for n in gain_names},
         },
         traces=_traces(joint, task, structure, start, tuned),
     )
+
+
+def batch_terms(structure: str, gains, joints: diffsim.Joint, task: O.Task) -> dict:
+    """`evaluate` for every joint of a batch (leading axis) under one set of gains."""
+    controller = O.build_controller(structure, gains)
+    return jax.vmap(lambda j: O.evaluate(j, controller, task))(joints)
+
+
+_batch_terms = jax.jit(batch_terms, static_argnames="structure")
+
+
+def _radii(kp, kd, joints, task, human_stiffness, human_damping):
+    """|z|max per joint of the batch (rows) and per human stiffness (columns)."""
+
+    def rho(j, kh):
+        return spectral_radius(
+            kp,
+            kd,
+            j.total_inertia,
+            j.total_damping,
+            task.inputs.sample_period,
+            human_stiffness=kh,
+            human_damping=human_damping,
+            delay_samples=j.drive.delay,
+        )
+
+    kh = jnp.asarray(human_stiffness)
+    return jax.vmap(lambda j: jax.vmap(lambda k: rho(j, k))(kh))(joints)
+
+
+_jit_radii = jax.jit(_radii, static_argnames="human_stiffness")
+
+
+# One compiled solve per (structure, shapes, options): a second `tune` on another joint of
+# the same form (a changed damping, a new posterior of the same size) reuses it.
+@functools.partial(
+    jax.jit, static_argnames=("structure", "maxiter", "human_stiffness", "stability_weight")
+)
+def _solve(
+    x0,
+    joints,
+    task,
+    scale,
+    a,
+    c,
+    bounds,
+    human_damping,
+    *,
+    structure,
+    maxiter,
+    human_stiffness,
+    stability_weight,
+):
+    names = O.STRUCTURES[structure]
+
+    def gains_of(x):
+        return dict(zip(names, x * scale, strict=True))
+
+    def projection(x, _):
+        return project_halfspace_box(x, a, c, *bounds)
+
+    def raw(x):
+        g = gains_of(x)
+        terms = batch_terms(structure, g, joints, task)
+        radii = _radii(g["kp"], g["kd"], joints, task, human_stiffness, human_damping)
+        penalty = stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
+        return jnp.mean(terms["objective"]) + penalty
+
+    x0 = projection(x0, None)
+    # Normalise by the start's objective so the line search starts at the right scale.
+    reference = raw(x0)
+    reference = jnp.where(reference > 0, reference, 1.0)
+    solver = jaxopt.ProjectedGradient(
+        fun=lambda x: raw(x) / reference, projection=projection, maxiter=maxiter, tol=1e-7
+    )
+    x, state = solver.run(x0, hyperparams_proj=None)
+    return x, state.iter_num, state.error, reference
 
 
 def names_of(samples, names):
@@ -316,8 +376,9 @@ def verify(
     """
     period = task.inputs.sample_period
     delay_samples = joint.drive.delay
-    controller = O.build_controller(structure, {k: jnp.asarray(v) for k, v in gains.items()})
-    nominal = {k: float(v) for k, v in O.evaluate(joint, controller, task).items()}
+    arrays = {k: jnp.asarray(float(v)) for k, v in gains.items()}
+    one = jax.tree.map(lambda leaf: jnp.asarray(leaf)[None], joint)
+    nominal = {k: float(v[0]) for k, v in _batch_terms(structure, arrays, one, task).items()}
     kp, kd = gains["kp"], gains["kd"]
     b = float(joint.total_damping)
     passive = float(passivity_margin(kp, kd, b, period, delay=delay_samples * period))
@@ -358,7 +419,7 @@ def verify(
     robust = None
     if joints is not None:
         robust = _robust_check(
-            joints, controller, task, gains, margin, human_stiffness, human_damping
+            joints, structure, task, arrays, margin, human_stiffness, human_damping
         )
         nominal["mean_objective"] = robust.pop("mean_objective")
         nominal["mean_cost"] = robust.pop("mean_cost")
@@ -373,10 +434,10 @@ def _bound_checks(gains):
     }
 
 
-def _robust_check(joints, controller, task, gains, margin, human_stiffness, human_damping):
+def _robust_check(joints, structure, task, gains, margin, human_stiffness, human_damping):
     period = task.inputs.sample_period
     delay_samples = joints.drive.delay
-    terms = jax.vmap(lambda j: O.evaluate(j, controller, task))(joints)
+    terms = _batch_terms(structure, gains, joints, task)
     b = np.asarray(joints.total_damping)
     ok = {
         "passivity": np.asarray(
@@ -384,21 +445,18 @@ def _robust_check(joints, controller, task, gains, margin, human_stiffness, huma
         )
         >= margin
     }
-
-    def rho(j, kh):
-        return spectral_radius(
+    radii = np.asarray(
+        _jit_radii(
             gains["kp"],
             gains["kd"],
-            j.total_inertia,
-            j.total_damping,
-            period,
-            human_stiffness=kh,
-            human_damping=human_damping,
-            delay_samples=delay_samples,
+            joints,
+            task,
+            tuple(human_stiffness),
+            jnp.asarray(human_damping),
         )
-
-    for kh in human_stiffness:
-        ok[f"stability_kh_{kh:g}"] = np.asarray(jax.vmap(lambda j, kh=kh: rho(j, kh))(joints)) < 1
+    )
+    for column, kh in enumerate(human_stiffness):
+        ok[f"stability_kh_{kh:g}"] = radii[:, column] < 1
     if math.isfinite(task.torque_limit):
         ok["torque_limit"] = np.asarray(terms["peak_torque"]) <= task.torque_limit
     if math.isfinite(task.velocity_limit):
@@ -414,6 +472,11 @@ def _robust_check(joints, controller, task, gains, margin, human_stiffness, huma
     }
 
 
+@functools.partial(jax.jit, static_argnames="structure")
+def _jit_trajectory(structure, gains, joint, task):
+    return O.trajectory(joint, O.build_controller(structure, gains), task)
+
+
 def _traces(joint, task, structure, baseline, tuned, points: int = 400) -> dict[str, list[float]]:
     """Before/after trajectories, thinned to about `points` samples, for the report."""
     out: dict[str, list[float]] = {}
@@ -423,8 +486,9 @@ def _traces(joint, task, structure, baseline, tuned, points: int = 400) -> dict[
     key = "reference" if task.kind == "track" else "external"
     out[key] = np.asarray(getattr(task.inputs, key))[::every].tolist()
     for label, gains in (("baseline", baseline), ("tuned", tuned)):
-        controller = O.build_controller(structure, {k: jnp.asarray(v) for k, v in gains.items()})
-        trajectory = O.trajectory(joint, controller, task)
+        trajectory = _jit_trajectory(
+            structure, {k: jnp.asarray(float(v)) for k, v in gains.items()}, joint, task
+        )
         out[f"position_{label}"] = np.asarray(trajectory.position)[::every].tolist()
         out[f"command_{label}"] = np.asarray(trajectory.command)[::every].tolist()
     return out
