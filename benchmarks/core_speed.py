@@ -7,6 +7,8 @@ stribeck_velocity 0.05 rad/s. The same controller rate, substeps and step size i
 
 - diffsim: `jax.jit(jax.vmap(lambda j: diffsim.simulate(j, controller, inputs, substeps=S)))`
   over a Joint whose varied leaves have shape [batch]; returns the whole Trajectory.
+- diffsim-cost: the same through `diffsim.simulate_cost` with the tracking cost
+  sum (position - reference)^2: nothing stored per tick (the large-batch and tuning form).
 - numpy (`_numpy_reference`): at batch 1 a plain Python loop on floats; above, the same loop on
   numpy arrays of shape [batch] (vectorised over the batch, Python over time).
 - mjx (`_mjx_reference`): `jax.vmap` of a `lax.scan` over ticks of `mjx.step` on a one-hinge
@@ -40,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 BASE = dict(inertia=0.05, damping=0.1, coulomb=0.3, static=0.45, stribeck_velocity=0.05)
 KP, KD = 20.0, 0.5
 RATE = 1000.0
-ENGINES = ("diffsim", "numpy", "mjx")
+ENGINES = ("diffsim", "diffsim-cost", "numpy", "mjx")
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=float,
         default=None,
         help="MJX steps (batch x substeps x ticks) per timed run (default 2e5 CPU, 1e8 GPU)",
+    )
+    p.add_argument(
+        "--jax-budget",
+        type=float,
+        default=None,
+        help="diffsim steps per timed run (default 2e8 on CPU, 1e12 on an accelerator)",
     )
     p.add_argument("--numpy-budget", type=float, default=2e7, help="numpy element-steps a run")
     p.add_argument("--quick", action="store_true", help="batches 1,100, substeps 1, a 2 s trial")
@@ -136,24 +144,30 @@ def _timed(call) -> float:
     return time.perf_counter() - start
 
 
-def run_diffsim(batch, substeps, torque, args) -> tuple[int, float, float]:
+def run_diffsim(batch, substeps, torque, args, *, cost=False) -> tuple[int, float, float]:
     import jax
     import jax.numpy as jnp
 
     import diffsim
 
-    itemsize = np.dtype(args.dtype).itemsize
-    # Trajectory: time, position, velocity, measured_position, command, each [batch, time].
-    ticks = horizon(len(torque), args.max_output_gb * 1e9 / (5 * itemsize * batch))
+    cap = args.jax_budget / (batch * substeps)
+    if not cost:  # Trajectory: time, position, velocity, measured, command, [batch, time] each
+        cap = min(cap, args.max_output_gb * 1e9 / (5 * np.dtype(args.dtype).itemsize * batch))
+    ticks = horizon(len(torque), cap)
     inputs = diffsim.trial_inputs(1 / RATE, torque=jnp.asarray(torque[:ticks], args.dtype))
     params = {k: jnp.asarray(v, args.dtype) for k, v in parameter_sets(batch).items()}
     joints = diffsim.replace(diffsim.Joint(friction="stribeck"), **params)
     joints = jax.tree.map(lambda x: x.astype(args.dtype), joints)
+    # Only the varied leaves carry the batch axis; the rest stay scalars shared by all.
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, joints)
     controller = diffsim.controllers.PD(
         kp=jnp.asarray(KP, args.dtype), kd=jnp.asarray(KD, args.dtype)
     )
-    sim = lambda j: diffsim.simulate(j, controller, inputs, substeps=substeps)
+    if cost:
+        tracking = lambda tick: jnp.square(tick.position - tick.reference)
+        sim = lambda j: diffsim.simulate_cost(j, controller, inputs, tracking, substeps=substeps)
+    else:
+        sim = lambda j: diffsim.simulate(j, controller, inputs, substeps=substeps)
     best, compile_ = time_jax(jax.jit(jax.vmap(sim, in_axes=(axes,))), joints, args.repeats)
     return ticks, best, compile_
 
@@ -194,7 +208,12 @@ def run_mjx(batch, substeps, torque, args) -> tuple[int, float, float]:
     return ticks, best, compile_
 
 
-RUNNERS = {"diffsim": run_diffsim, "numpy": run_numpy, "mjx": run_mjx}
+RUNNERS = {
+    "diffsim": run_diffsim,
+    "diffsim-cost": lambda *a: run_diffsim(*a, cost=True),
+    "numpy": run_numpy,
+    "mjx": run_mjx,
+}
 
 
 def measure(args) -> list[Result]:
@@ -209,16 +228,18 @@ def measure(args) -> list[Result]:
     return results
 
 
+def _ratio(ours: str, r: Result, results: list[Result]) -> str:
+    match = [x for x in results if (x.engine, x.batch, x.substeps) == (ours, r.batch, r.substeps)]
+    return f"{match[0].steps_per_second / r.steps_per_second:.1f}x" if match else ""
+
+
 def _row(r: Result, results: list[Result]) -> str:
     timed = f"{r.ticks / RATE:g}" + ("" if r.ticks == r.trial_ticks else " (scaled)")
     compile_ = "" if r.compile is None else f"{r.compile:.2f}"
-    ours = [
-        x for x in results if (x.engine, x.batch, x.substeps) == ("diffsim", r.batch, r.substeps)
-    ]
-    ratio = f"{ours[0].steps_per_second / r.steps_per_second:.1f}x" if ours else ""
     return (
         f"| {r.engine} | {r.batch} | {r.substeps} | {timed} | {r.best:.4g} | "
-        f"{r.trial_seconds:.4g} | {compile_} | {r.steps_per_second:.3g} | {ratio} |"
+        f"{r.trial_seconds:.4g} | {compile_} | {r.steps_per_second:.3g} | "
+        f"{_ratio('diffsim', r, results)} | {_ratio('diffsim-cost', r, results)} |"
     )
 
 
@@ -230,11 +251,12 @@ def table(results: list[Result], args, command: str) -> str:
         f"`{command}`",
         "",
         f"{device.platform} ({device.device_kind}), {len(jax.devices())} device(s), "
-        f"{args.dtype}, trial {args.duration:g} s at {RATE:g} Hz, best of {args.repeats}",
+        f"{args.dtype}, trial {args.duration:g} s at {RATE:g} Hz, best of {args.repeats}, "
+        f"diffsim at {_revision()}",
         "",
         "| engine | batch | substeps | timed [s of trial] | best run [s] | trial [s] "
-        "| compile [s] | steps/s | diffsim / this |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| compile [s] | steps/s | diffsim / this | diffsim-cost / this |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [_row(r, results) for r in results]
     lines += ["", *targets(results)]
@@ -246,16 +268,31 @@ def targets(results: list[Result]) -> list[str]:
     out = []
     by = {(r.engine, r.batch, r.substeps): r for r in results}
     for engine, batch, goal in (("numpy", 1, 30.0), ("mjx", 10_000, 10.0)):
-        for substeps in sorted({r.substeps for r in results}):
-            ours, theirs = by.get(("diffsim", batch, substeps)), by.get((engine, batch, substeps))
-            if ours and theirs:
-                ratio = ours.steps_per_second / theirs.steps_per_second
-                verdict = "met" if ratio >= goal else "NOT met"
-                out.append(
-                    f"- diffsim vs {engine} at batch {batch}, substeps {substeps}: "
-                    f"{ratio:.1f}x (target {goal:g}x: {verdict})"
-                )
+        for ours in ("diffsim", "diffsim-cost"):
+            for substeps in sorted({r.substeps for r in results}):
+                mine, theirs = by.get((ours, batch, substeps)), by.get((engine, batch, substeps))
+                if mine and theirs:
+                    ratio = mine.steps_per_second / theirs.steps_per_second
+                    verdict = "met" if ratio >= goal else "NOT met"
+                    out.append(
+                        f"- {ours} vs {engine} at batch {batch}, substeps {substeps}: "
+                        f"{ratio:.1f}x (target {goal:g}x: {verdict})"
+                    )
     return out
+
+
+def _revision() -> str:
+    """The commit diffsim was imported from, marked dirty if diffsim/ has local changes."""
+    import subprocess
+
+    import diffsim
+
+    root = Path(diffsim.__file__).resolve().parents[1]
+    git = lambda *a: subprocess.run(
+        ["git", "-C", str(root), *a], capture_output=True, text=True
+    ).stdout.strip()
+    commit = git("rev-parse", "--short", "HEAD") or "unknown commit"
+    return commit + (" + local changes" if git("status", "--porcelain", "diffsim") else "")
 
 
 def main(argv=None) -> int:
@@ -267,6 +304,8 @@ def main(argv=None) -> int:
     on_cpu = jax.default_backend() == "cpu"
     if args.max_output_gb is None:
         args.max_output_gb = 1.0 if on_cpu else 8.0
+    if args.jax_budget is None:
+        args.jax_budget = 2e8 if on_cpu else 1e12
     if args.mjx_budget is None:
         args.mjx_budget = 2e5 if on_cpu else 1e8
     command = shlex.join(["python", "benchmarks/core_speed.py", *argv])
