@@ -185,13 +185,8 @@ def log_posterior(
     )
 
 
-def laplace(posterior: LogPosterior, theta: np.ndarray) -> np.ndarray:
-    """A Gauss-Newton covariance of theta at `theta` [theta, theta] (for the walkers' start).
-
-    From the Jacobian of the residuals scaled by each channel's sigma (and the continuity
-    gaps); each log noise scale gets its Gaussian variance 1 / (2 n_c).
-    """
-    theta = jnp.asarray(theta)
+@eqx.filter_jit
+def _scaled_jacobian(posterior: LogPosterior, theta):
     k, m = posterior.free_size, posterior.nuisance_size
     _, _, u = posterior.split(theta)
     scale = jnp.exp(u)[posterior.channel]
@@ -201,7 +196,23 @@ def laplace(posterior: LogPosterior, theta: np.ndarray) -> np.ndarray:
         data, gaps = posterior.residuals(values, xz[k:])
         return jnp.concatenate([data * posterior.mask / scale, gaps])
 
-    jac = np.asarray(jax.jacfwd(scaled)(theta[: k + m]))
+    return jax.jacfwd(scaled)(theta[: k + m])
+
+
+@eqx.filter_jit
+def physical_batch(posterior: LogPosterior, thetas):
+    """`LogPosterior.physical` of many thetas [n, theta] -> [n, sampled]."""
+    return jax.vmap(posterior.physical)(thetas)
+
+
+def laplace(posterior: LogPosterior, theta: np.ndarray) -> np.ndarray:
+    """A Gauss-Newton covariance of theta at `theta` [theta, theta] (for the walkers' start).
+
+    From the Jacobian of the residuals scaled by each channel's sigma (and the continuity
+    gaps); each log noise scale gets its Gaussian variance 1 / (2 n_c).
+    """
+    k, m = posterior.free_size, posterior.nuisance_size
+    jac = np.asarray(_scaled_jacobian(posterior, jnp.asarray(theta)))
     fisher = jac.T @ jac
     counts = np.bincount(np.asarray(posterior.channel), weights=np.asarray(posterior.mask))
     cov = np.zeros((posterior.size, posterior.size))

@@ -20,7 +20,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -36,6 +35,7 @@ from ._log_posterior import (
     batch_function,
     laplace,
     log_posterior,
+    physical_batch,
     sampled_names,
 )
 
@@ -199,12 +199,13 @@ def sample_problem(
         say=say,
     )
     thetas = chain.samples()
-    physical = jax.jit(jax.vmap(posterior.physical))
-    samples = np.asarray(physical(jnp.asarray(thetas)))
+    samples = np.asarray(physical_batch(posterior, jnp.asarray(thetas)))
     trace_rows = np.unique(
         np.linspace(0, chain.steps - 1, min(_TRACE_STEPS, chain.steps)).astype(int)
     )
-    trace = np.asarray(physical(jnp.asarray(chain.chain[trace_rows].reshape(-1, dims))))
+    trace = np.asarray(
+        physical_batch(posterior, jnp.asarray(chain.chain[trace_rows].reshape(-1, dims)))
+    )
     draws = thetas[rng.choice(len(thetas), size=min(predictive_draws, len(thetas)), replace=False)]
     lengths = [int(np.count_nonzero(np.asarray(p.weight))) for p in problem.problems]
     periods = [p.inputs.sample_period for p in problem.problems]

@@ -1,0 +1,327 @@
+"""MCMC: known posteriors recovered, diagnostics of known chains, resume equals one run, and the
+calibration of credible intervals on a small damped pendulum (fast here; 20 seeds: slow)."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats
+
+from diffsim import InputError
+from identify import _mcmc
+from identify._log_posterior import LogPosterior, _log_noise_density, batch_function, log_posterior
+from identify._parameters import parameterise
+from identify._priors import Likelihood, PriorSpec, prior
+
+# -- a correlated Gaussian through the sampler ------------------------------------------------
+
+MEAN = np.array([1.0, -2.0, 0.5])
+STD = np.array([0.1, 2.0, 0.01])
+COV = np.diag(STD) @ np.array([[1, 0.8, 0], [0.8, 1, 0], [0, 0, 1]]) @ np.diag(STD)
+_PRECISION = jnp.asarray(np.linalg.inv(COV))
+_GAUSS = jax.jit(jax.vmap(lambda x: -0.5 * (x - MEAN) @ _PRECISION @ (x - MEAN)))
+
+
+def gaussian(thetas):
+    return np.asarray(_GAUSS(jnp.asarray(thetas)))
+
+
+def _start(walkers=32, seed=0):
+    return MEAN + 1e-3 * np.random.default_rng(seed).standard_normal((walkers, 3))
+
+
+def test_gaussian_posterior_mean_and_std_within_5_percent():
+    chain = _mcmc.run_chain(gaussian, _start(), names=["a", "b", "c"], steps=3000, seed=1)
+    samples = chain.samples()
+    assert np.all(np.abs(samples.mean(0) - MEAN) < 0.05 * STD)
+    np.testing.assert_allclose(samples.std(0), STD, rtol=0.05)
+    assert 0.2 < chain.acceptance.mean() < 0.8
+    assert not chain.warnings and chain.converged
+
+
+def test_autocorrelation_time_of_ar1_chains():
+    phi, steps, walkers = 0.9, 20000, 8
+    rng = np.random.default_rng(3)
+    x = np.zeros((steps, walkers, 1))
+    for t in range(1, steps):
+        x[t] = phi * x[t - 1] + rng.standard_normal((walkers, 1))
+    tau = _mcmc.autocorrelation_time(x)
+    assert tau[0] == pytest.approx((1 + phi) / (1 - phi), rel=0.15)
+    tau, burn, thin, ess, warnings = _mcmc.diagnose(x, np.full(walkers, 0.3 * steps), ["x"])
+    assert burn == math.ceil(2 * tau[0]) and thin == int(tau[0] / 2)
+    assert ess[0] == pytest.approx(walkers * (steps - burn) / tau[0])
+    assert not warnings
+    short = _mcmc.diagnose(x[:500], np.full(walkers, 150.0), ["x"])[-1]
+    assert len(short) == 1 and "shorter than 50 autocorrelation times" in short[0]
+
+
+def test_steps_auto_runs_until_50_tau():
+    chain = _mcmc.run_chain(gaussian, _start(), names=list("abc"), steps="auto", seed=2)
+    assert chain.converged and chain.steps >= 50 * chain.tau.max()
+    assert chain.steps % 500 == 0 and not chain.warnings
+
+
+def test_resume_continues_the_same_chain(tmp_path):
+    whole = _mcmc.run_chain(gaussian, _start(), names=list("abc"), steps=300, seed=5)
+    path = tmp_path / "ckpt.npz"
+    first = _mcmc.run_chain(
+        gaussian,
+        _start(),
+        names=list("abc"),
+        steps=120,
+        seed=5,
+        checkpoint=path,
+        checkpoint_every=40,
+    )
+    assert first.steps == 120
+    resumed = _mcmc.run_chain(
+        gaussian,
+        _start(seed=9),
+        names=list("abc"),
+        steps=300,
+        seed=99,
+        checkpoint=path,
+        resume=True,
+    )
+    assert resumed.resumed_from == 120
+    np.testing.assert_array_equal(resumed.chain, whole.chain)
+    np.testing.assert_array_equal(resumed.log_prob, whole.log_prob)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_ctrl_c_keeps_what_was_sampled(tmp_path):
+    path = tmp_path / "ckpt.npz"
+    rows = {"n": 0}
+
+    def interrupted(thetas):
+        if rows["n"] == 32 * (1 + 77):  # the start, then 77 steps of every walker
+            raise KeyboardInterrupt
+        rows["n"] += len(thetas)
+        return gaussian(thetas)
+
+    with pytest.raises(KeyboardInterrupt):
+        _mcmc.run_chain(
+            interrupted,
+            _start(),
+            names=list("abc"),
+            steps=200,
+            seed=4,
+            checkpoint=path,
+            say=lambda m: None,
+        )
+    with np.load(path) as f:
+        assert f["chain"].shape[0] == 77  # every completed step, not only the last multiple of 100
+    resumed = _mcmc.run_chain(
+        gaussian,
+        _start(),
+        names=list("abc"),
+        steps=200,
+        seed=4,
+        checkpoint=path,
+        resume=True,
+        say=lambda m: None,
+    )
+    whole = _mcmc.run_chain(gaussian, _start(), names=list("abc"), steps=200, seed=4)
+    np.testing.assert_array_equal(resumed.chain, whole.chain)
+
+
+def test_resume_refuses_another_problem(tmp_path):
+    path = tmp_path / "ckpt.npz"
+    _mcmc.run_chain(gaussian, _start(), names=list("abc"), steps=10, checkpoint=path)
+    with pytest.raises(InputError, match="another problem"):
+        _mcmc.run_chain(
+            gaussian, _start(walkers=16), names=list("abc"), steps=20, checkpoint=path, resume=True
+        )
+    with pytest.raises(InputError, match="no checkpoint"):
+        _mcmc.run_chain(
+            gaussian,
+            _start(),
+            names=list("abc"),
+            steps=20,
+            checkpoint=tmp_path / "none.npz",
+            resume=True,
+        )
+
+
+# -- the log-posterior: Jacobians, noise scales, Student-t, vmap -------------------------------
+
+
+class Line(eqx.Module):
+    """y = inertia t + offset (a linear model through the real parameter transforms)."""
+
+    t: jax.Array
+    y: jax.Array
+    noise: float
+
+    def __call__(self, values, z):
+        predicted = values["inertia"] * self.t + values["offset"]
+        return (predicted - self.y) / self.noise, jnp.zeros(0)
+
+    def channels(self):
+        n = self.t.shape[0]
+        return np.zeros(n, dtype=int), np.ones(n), np.array([self.noise])
+
+
+def line_posterior(seed=0, n=40, noise="gaussian"):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, n)
+    y = 1.0 * t + 0.2 + 0.3 * rng.standard_normal(n)
+    x = np.stack([t, np.ones(n)], 1)
+    beta, rss = np.linalg.lstsq(x, y, rcond=None)[:2]
+    param = parameterise(("inertia", "offset"), {"inertia": beta[0], "offset": beta[1]})
+    specs = [
+        PriorSpec("uniform", 0.0, 100.0),
+        PriorSpec("uniform", -100.0, 100.0),
+        PriorSpec("log-uniform", 1e-4, 1e2),
+    ]
+    model = Line(jnp.asarray(t), jnp.asarray(y), 0.1)
+    posterior = log_posterior(param, model, prior(specs), Likelihood(noise), 0)
+    return posterior, param, x, y, beta, float(rss[0])
+
+
+def test_line_posterior_is_the_analytic_student_t():
+    """Flat priors on (inertia, offset), 1/sigma on sigma: the marginal of the coefficients is a
+    Student-t with n - 2 dof about least squares, scale s^2 (X^T X)^-1. The inertia is sampled
+    in log coordinates, so a missing Jacobian would bias it by about -std^2/mean."""
+    posterior, param, x, y, beta, rss = line_posterior()
+    n = len(y)
+    nu = n - 2
+    scale = rss / nu * np.linalg.inv(x.T @ x)
+    cov = nu / (nu - 2) * scale
+    start = np.concatenate(
+        [
+            param.internal({"inertia": beta[0], "offset": beta[1]}),
+            [math.log(math.sqrt(rss / nu) / 0.1)],
+        ]
+    )
+    initial = start + 1e-3 * np.random.default_rng(1).standard_normal((32, 3))
+    chain = _mcmc.run_chain(
+        batch_function(posterior, 16), initial, names=["i", "o", "s"], steps=4000, seed=3
+    )
+    samples = np.asarray(jax.vmap(posterior.physical)(jnp.asarray(chain.samples())))
+    std = np.sqrt(np.diag(cov))
+    assert np.all(np.abs(samples[:, :2].mean(0) - beta) < 0.05 * std)
+    np.testing.assert_allclose(samples[:, :2].std(0), std, rtol=0.05)
+    # sigma^2 | y is scaled inverse chi-squared: its median is rss / chi2.median(nu).
+    assert np.median(samples[:, 2]) == pytest.approx(
+        math.sqrt(rss / scipy.stats.chi2(nu).median()), rel=0.03
+    )
+
+
+def test_log_posterior_value_and_vmap():
+    posterior, param, x, y, beta, rss = line_posterior()
+    rng = np.random.default_rng(0)
+    thetas = np.concatenate([param.internal({"inertia": beta[0], "offset": beta[1]}), [1.0]])
+    thetas = thetas + 0.1 * rng.standard_normal((6, 3))
+    one = np.array([float(posterior(jnp.asarray(th))) for th in thetas])
+    np.testing.assert_allclose(np.asarray(posterior.batched(jnp.asarray(thetas))), one, rtol=1e-12)
+    np.testing.assert_allclose(batch_function(posterior, 4)(thetas), one, rtol=1e-12)
+    # By hand: Gaussian likelihood, uniform priors, log-uniform sigma, log and linear Jacobians.
+    th = thetas[0]
+    values = param.physical(jnp.asarray(th[:2]))
+    inertia, offset = float(values["inertia"]), float(values["offset"])
+    sigma = 0.1 * math.exp(th[2])
+    e = inertia * x[:, 0] + offset - y
+    expected = (
+        np.sum(scipy.stats.norm(0, sigma).logpdf(e))
+        + len(y) * math.log(0.1)
+        - math.log(100)
+        - math.log(200)
+        - math.log(sigma)
+        - math.log(math.log(1e6))
+        + math.log(inertia)
+        + math.log(abs(float(param.scale[1])))
+        + math.log(sigma)
+    )
+    assert one[0] == pytest.approx(expected, rel=1e-10)
+
+
+def test_student_t_density_and_outside_the_prior():
+    z = jnp.linspace(-6, 6, 13)
+    np.testing.assert_allclose(
+        np.asarray(_log_noise_density("student-t", 4.0, z)),
+        scipy.stats.t(4.0).logpdf(np.asarray(z)),
+        rtol=1e-12,
+    )
+    np.testing.assert_allclose(
+        np.asarray(_log_noise_density("gaussian", 0.0, z)),
+        scipy.stats.norm.logpdf(np.asarray(z)),
+        rtol=1e-12,
+    )
+    posterior = line_posterior(noise="student-t")[0]
+    assert isinstance(posterior, LogPosterior)
+    assert float(posterior(jnp.array([0.0, 0.0, 20.0]))) == -math.inf  # sigma beyond its prior
+
+
+# -- calibration on a small damped pendulum ------------------------------------------------------
+
+
+def pendulum_problem(seed: int, *, duration=1.0, rate=100.0, noise=2e-3):
+    """A free swing (inertia 1, damping 0.3, gravity 4) with Gaussian position noise."""
+    import diffsim
+    from identify._data import TrialData
+    from identify._output_error import Layout, fit_output_error, trial_problem
+
+    truth = {"damping": 0.3, "gravity": 4.0}
+    joint = diffsim.replace(diffsim.Joint(friction="viscous"), inertia=1.0, **truth)
+    inputs = diffsim.free_swing(duration=duration, rate=rate, initial_position=1.0)
+    clean = np.asarray(
+        jax.jit(diffsim.simulate, static_argnames="substeps")(
+            joint, diffsim.controllers.Playback(), inputs, substeps=2
+        ).position
+    )
+    measured = clean + noise * np.random.default_rng(seed).standard_normal(clean.size)
+    data = TrialData("swing", "free_swing", "rotary", 1 / rate, measured, gravity=True)
+    problem = trial_problem(
+        data,
+        noise=noise,
+        states=(measured, np.gradient(measured, 1 / rate)),
+        initial=(measured[0], 0.0),
+        segment_ticks=None,
+    )
+    param = parameterise(
+        ("inertia", "damping", "gravity", "gravity_angle"),
+        {"inertia": 1.0, "damping": 0.5, "gravity": 3.0, "gravity_angle": 0.0},
+        always_fixed={"inertia": 1.0, "gravity_angle": 0.0},
+    )
+    layout = Layout("viscous", "rotary", 2, (problem.nuisance_size,))
+    x0 = np.concatenate([param.internal({"damping": 0.5, "gravity": 3.0}), np.zeros(2)])
+    fit = fit_output_error(x0, param, (problem,), layout)
+    return param, problem, layout, fit.x, truth | {"noise_std.swing": noise}
+
+
+def coverage(seeds, steps=1500):
+    from identify._log_posterior import FitProblem
+    from identify._posterior import sample_problem
+
+    inside = []
+    for seed in seeds:
+        param, problem, layout, x, truth = pendulum_problem(seed)
+        post = sample_problem(
+            FitProblem(param, (problem,), layout, x),
+            trial_names=("swing",),
+            steps=steps,
+            seed=seed,
+            walkers=16,
+            predictive_draws=16,
+            say=lambda m: None,
+        )
+        q = np.quantile(post.samples, (0.05, 0.95), axis=0)
+        inside += [bool(q[0, i] <= truth[n] <= q[1, i]) for i, n in enumerate(post.names)]
+    return np.mean(inside), len(inside)
+
+
+def test_credible_intervals_are_calibrated_fast():
+    fraction, cases = coverage(range(6), steps=800)
+    assert cases == 18
+    assert 0.75 <= fraction <= 1.0
+
+
+@pytest.mark.slow
+def test_credible_intervals_are_calibrated_20_seeds():
+    fraction, cases = coverage(range(20), steps=3000)
+    print(f"coverage of 90 % intervals: {fraction:.3f} of {cases} cases")
+    assert 0.80 <= fraction <= 0.98
