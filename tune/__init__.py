@@ -4,6 +4,7 @@ Passivity (Colgate and Schenkel) and coupled stability (Elery Appendix B) of sam
 and gain tuning by projected gradient through `diffsim.simulate`, robust over a posterior.
 """
 
+from ._check import check_gains as check_gains
 from ._objectives import STRUCTURES as STRUCTURES
 from ._objectives import Task as Task
 from ._objectives import build_controller as build_controller
@@ -26,6 +27,7 @@ from ._passivity import passivity_limit as passivity_limit
 from ._passivity import passivity_margin as passivity_margin
 from ._passivity import pd_law as pd_law
 from ._passivity import required_damping as required_damping
+from ._posterior import load_posterior as load_posterior
 from ._regions_plot import regions_figure as regions_figure
 from ._regions_plot import stability_boundary as stability_boundary
 from ._stability import characteristic_polynomial as characteristic_polynomial
