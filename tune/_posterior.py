@@ -2,7 +2,8 @@
 
 Two layouts are read:
 
-- `samples` [n, p] with `names` [p] (strings), as an MCMC run would save its chain;
+- `samples` [n, p] with `names` [p] (strings), as `identify`'s MCMC writes (`write_samples`;
+  its `noise_std.*` columns are dropped);
 - one array [n] per parameter, keyed by the parameter's name (`damping`, `inertia`, ...).
 """
 
@@ -14,6 +15,7 @@ import numpy as np
 
 import diffsim
 from diffsim._model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
+from identify._priors import NOISE_PREFIX
 
 
 def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -47,6 +49,12 @@ def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
                 f"parameter arrays must be 1-D of one length, got {lengths}", path=path
             )
         samples = np.stack([arrays[n] for n in names], axis=1)
+    # identify's MCMC also samples the noise of each channel ("noise_std.position"): not a
+    # joint parameter, so not part of the plant the gains must be safe for.
+    keep = [j for j, n in enumerate(names) if not n.startswith(NOISE_PREFIX)]
+    samples, names = samples[:, keep], tuple(names[j] for j in keep)
+    if not names:
+        raise diffsim.InputError("holds no joint parameters to be robust over", path=path)
     return _checked(samples, names, path), names
 
 
