@@ -68,11 +68,11 @@ class Result:
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ints = lambda s: tuple(int(x) for x in s.split(","))
-    p.add_argument("--batches", type=ints, default=(1, 100, 10_000))
-    p.add_argument("--substeps", type=ints, default=(1, 10))
+    p.add_argument("--batches", type=ints, default=None, help="default 1,100,10000")
+    p.add_argument("--substeps", type=ints, default=None, help="default 1,10")
     p.add_argument("--engines", type=lambda s: tuple(s.split(",")), default=ENGINES)
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64")
-    p.add_argument("--duration", type=float, default=20.0, help="trial length [s]")
+    p.add_argument("--duration", type=float, default=None, help="trial length [s], default 20")
     p.add_argument("--repeats", type=int, default=3, help="timed runs; the best is kept")
     p.add_argument(
         "--max-output-gb",
@@ -96,8 +96,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--numpy-budget", type=float, default=2e7, help="numpy element-steps a run")
     p.add_argument("--quick", action="store_true", help="batches 1,100, substeps 1, a 2 s trial")
     args = p.parse_args(argv)
-    if args.quick:
-        args.batches, args.substeps, args.duration = (1, 100), (1,), 2.0
+    # --quick changes the defaults only; options given explicitly win.
+    defaults = ((1, 100), (1,), 2.0) if args.quick else ((1, 100, 10_000), (1, 10), 20.0)
+    for name, value in zip(("batches", "substeps", "duration"), defaults, strict=True):
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     unknown = set(args.engines) - set(ENGINES)
     if unknown:
         p.error(f"unknown engines {sorted(unknown)}; choose from {ENGINES}")
