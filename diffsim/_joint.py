@@ -14,6 +14,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 FRICTIONS = ("viscous", "coulomb", "stribeck", "lugre")
+# Position-dependent terms that can be switched off statically: a sine per substep each.
+TERMS = ("gravity", "cogging", "stops")
 JOINT_KINDS = ("rotary", "prismatic")
 
 Scalar = Float[Array, ""]
@@ -85,6 +87,9 @@ class Joint(eqx.Module):
         stops: hard stops.
         friction: which friction model acts (static).
         kind: "rotary" or "prismatic" (static).
+        terms: which of `TERMS` are computed (static). All by default; leaving out those a
+            model does not use skips their sines in every substep (2-5x faster), and their
+            gradients are then zero rather than computed at zero.
     """
 
     inertia: Scalar = _leaf(1.0)
@@ -101,8 +106,11 @@ class Joint(eqx.Module):
     stops: HardStops = eqx.field(default_factory=HardStops)
     friction: str = eqx.field(default="viscous", static=True)
     kind: str = eqx.field(default="rotary", static=True)
+    terms: tuple[str, ...] = eqx.field(default=TERMS, static=True, converter=tuple)
 
     def __check_init__(self):
+        if unknown := set(self.terms) - set(TERMS):
+            raise ValueError(f"terms must be among {TERMS}, got {sorted(unknown)}")
         if self.friction not in FRICTIONS:
             raise ValueError(f"friction must be one of {FRICTIONS}, got {self.friction!r}")
         if self.kind not in JOINT_KINDS:
@@ -125,16 +133,19 @@ class Joint(eqx.Module):
 
     def conservative_torque(self, position: ArrayLike) -> Scalar:
         """Position-dependent torques: gravity and cogging [N m]."""
-        n = self.drive.gear_ratio
-        gravity = -self.gravity * jnp.sin(position - self.gravity_angle)
-        # Motor angle n q; `cogging_periods` ripples per motor revolution.
-        cogging = (
-            n * self.drive.cogging_amplitude * jnp.sin(self.drive.cogging_periods * n * position)
-        )
-        return gravity + cogging
+        torque = jnp.zeros_like(position)
+        if "gravity" in self.terms:
+            torque = torque - self.gravity * jnp.sin(position - self.gravity_angle)
+        if "cogging" in self.terms:
+            # Motor angle n q; `cogging_periods` ripples per motor revolution.
+            n, d = self.drive.gear_ratio, self.drive
+            torque = torque + n * d.cogging_amplitude * jnp.sin(d.cogging_periods * n * position)
+        return torque
 
     def stop_torque(self, position: ArrayLike, velocity: ArrayLike) -> Scalar:
         """Spring-damper reaction beyond the limits; pushes back, never pulls [N m]."""
+        if "stops" not in self.terms:
+            return jnp.zeros_like(position)
         s = self.stops
         below = jnp.minimum(position - s.lower_limit, 0.0)
         above = jnp.maximum(position - s.upper_limit, 0.0)

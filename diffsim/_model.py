@@ -21,7 +21,7 @@ from typing import Any
 
 from . import controllers as C
 from ._errors import InputError
-from ._joint import FRICTIONS, JOINT_KINDS, Drive, HardStops, Joint, replace
+from ._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
 from ._sensor import Sensor
 from ._units import parameter_unit
 
@@ -31,7 +31,7 @@ PARAMETER_NAMES = tuple(
     f.name
     for cls in (Joint, Drive, HardStops)
     for f in dataclasses.fields(cls)
-    if f.name not in ("drive", "stops", "friction", "kind")
+    if f.name not in ("drive", "stops", "friction", "kind", "terms")
 )
 
 # Must be > 0 / >= 0 to be physical; others may take any finite sign.
@@ -103,7 +103,17 @@ def joint_from_parameters(
         values[name] = _check_value(name, value, path)
     if "delay" in values:
         values["delay"] = int(values["delay"])
-    return replace(Joint(friction=friction, kind=kind), **values)
+    return replace(Joint(friction=friction, kind=kind, terms=terms_for(values)), **values)
+
+
+def terms_for(names) -> tuple[str, ...]:
+    """The position-dependent terms a set of parameter names switches on (`Joint.terms`)."""
+    triggers = {
+        "gravity": {"gravity"},
+        "cogging": {"cogging_amplitude"},
+        "stops": {"lower_limit", "upper_limit"},
+    }
+    return tuple(term for term in TERMS if triggers[term] & set(names))
 
 
 def joint_parameters(joint: Joint, names=None) -> dict[str, float]:

@@ -202,10 +202,14 @@ def _rollout(joint, controller, inputs, substeps, sensor, key, emit, cost, unrol
             delay_line, command = _delay(delay_line, command)
         command = joint.saturate(command)
         applied = command + sample.external
-        # Substeps unrolled: one fused body per tick, the state kept in registers on a GPU.
-        next_plant = plant
-        for _ in range(substeps):
-            next_plant = substep(joint, next_plant, applied, dt)
+
+        # A loop on the CPU (an unrolled body recomputes work there); unrolled when ticks
+        # are (`unroll` > 1, for GPUs) so a block of ticks is one fused kernel.
+        def body(state, _):
+            return substep(joint, state, applied, dt), None
+
+        inner = substeps if unroll > 1 else 1
+        next_plant, _ = jax.lax.scan(body, plant, None, length=substeps, unroll=inner)
         now = Tick(plant.position, plant.velocity, sample.position, command, *k_inputs)
         if cost is not None:
             total = total + cost(now)

@@ -270,3 +270,14 @@ def test_running_cost_equals_the_sum_over_the_stored_trajectory():
     grad = jax.grad(lambda c: ds.simulate_cost(joint, c, inputs, cost))(pd)
     check(lambda c: ds.simulate_cost(joint, c, inputs, cost), pd, lambda c: c.kp)
     assert np.isfinite(float(grad.kd))
+
+
+def test_terms_switched_off_statically_change_nothing_when_their_values_are_zero():
+    inputs = sliding_inputs()
+    full = ds.Joint(inertia=0.07, damping=0.3, coulomb=0.1, static=0.2, friction="stribeck")
+    lean = dataclasses.replace(full, terms=())
+    a = ds.simulate(full, C.Playback(), inputs).position
+    b = ds.simulate(lean, C.Playback(), inputs).position
+    np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
+    with pytest.raises(ValueError, match="terms"):
+        ds.Joint(terms=("gravity", "magnetism"))
