@@ -35,7 +35,13 @@ def batch_of_joints(size: int, dtype):
     draw = lambda lo, hi: jnp.asarray(rng.uniform(lo, hi, size), dtype=dtype)
     return jax.vmap(
         lambda i, b, c, s, v: ds.Joint(
-            inertia=i, damping=b, coulomb=c, static=s, stribeck_velocity=v, friction="stribeck"
+            inertia=i,
+            damping=b,
+            coulomb=c,
+            static=s,
+            stribeck_velocity=v,
+            friction="stribeck",
+            terms=(),
         )
     )(draw(0.05, 0.1), draw(0.2, 0.6), draw(0.1, 0.3), draw(0.3, 0.5), draw(0.02, 0.1))
 
