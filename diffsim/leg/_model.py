@@ -82,12 +82,23 @@ def leg_length() -> float:
     return THIGH.length + SHANK.length + ANKLE_HEIGHT
 
 
-def leg_mjcf(*, timestep: float = 1e-3, friction: float = 1.0, hip_height: float | None = None):
+def leg_mjcf(
+    *,
+    timestep: float = 1e-3,
+    friction: float = 1.0,
+    hip_height: float | None = None,
+    iterations: int = 1,
+    ls_iterations: int = 8,
+):
     """The MJCF text of the leg.
 
     Args:
         timestep: MuJoCo step [s] (semi-implicit Euler, implicit joint damping).
         friction: heel/toe - ground sliding friction coefficient [1].
+        iterations, ls_iterations: constraint solver (Newton) iterations and line-search
+            iterations. One warm-started Newton iteration per 1 ms step is enough for
+            these soft contacts and is what makes MJX reverse-differentiable (more than one
+            runs a `while_loop`, which has no reverse mode).
         hip_height: initial hip height [m]; by default the straight leg just touching.
     """
     hip_height = leg_length() if hip_height is None else hip_height
@@ -105,7 +116,8 @@ def leg_mjcf(*, timestep: float = 1e-3, friction: float = 1.0, hip_height: float
     return f"""
 <mujoco model="knee_ankle_leg">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{timestep}" gravity="0 0 {-GRAVITY}" integrator="Euler" cone="pyramidal"/>
+  <option timestep="{timestep}" gravity="0 0 {-GRAVITY}" integrator="Euler" cone="pyramidal"
+    iterations="{iterations}" ls_iterations="{ls_iterations}"/>
   <default><geom contype="1" conaffinity="1" condim="3" friction="{friction} 0.005 0.0001"
     solref="0.01 1" solimp="0.95 0.99 0.001"/></default>
   <worldbody>

@@ -190,8 +190,18 @@ def _lookup(table, phase):
 
 @functools.lru_cache(maxsize=8)
 def leg_mjx_model(timestep: float = 1e-3, friction_coefficient: float = 1.0) -> mjx.Model:
-    """The MJX model of the leg (cached per timestep [s] and ground friction [1])."""
-    return mjx.put_model(_model.leg_model(timestep=timestep, friction=friction_coefficient))
+    """The MJX model of the leg (cached per timestep [s] and ground friction [1]).
+
+    Built as concrete arrays even when first asked for under a trace, so the cache never
+    holds a tracer."""
+    with jax.ensure_compile_time_eval(), _mjx_promotion():
+        return mjx.put_model(_model.leg_model(timestep=timestep, friction=friction_coefficient))
+
+
+def _mjx_promotion():
+    """MJX mixes dtypes (bool masks with floats); under a caller's strict promotion (the
+    tests') it needs the standard rules, locally (no global setting is changed)."""
+    return jax.numpy_dtype_promotion("standard")
 
 
 def with_joints(model: mjx.Model, joints: LegJoints) -> mjx.Model:
@@ -275,7 +285,8 @@ def simulate_leg(
     model = with_joints(base, joints)
     dtype = model.dof_armature.dtype
     trial = jax.tree.map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, trial)
-    data = mjx.make_data(model)
+    with _mjx_promotion():
+        data = mjx.make_data(model)
     data = data.replace(qpos=trial.qpos, qvel=trial.qvel)
     phase_po = controller.push_off_phase()
     legs = jnp.array([KNEE, ANKLE])
@@ -291,7 +302,7 @@ def simulate_leg(
         cstate, command = controller.step(cstate, q[legs], v[legs], period, phase_po)
         # A new stride begins where the controller re-enters early stance.
         new_stride = (previous == TOUCHDOWN) & (cstate.state == EARLY_STANCE)
-        strides = strides + new_stride
+        strides = strides + new_stride.astype(strides.dtype)
         stride_phase = jnp.where(new_stride, stride_phase - 1.0, stride_phase)
         rate = hip_phase_rate(
             cstate.state, cstate.time, stride_phase, controller.gains, phase_po, trial.period
@@ -324,8 +335,9 @@ def simulate_leg(
         ).astype(dtype)
         start = data
         data = data.replace(qfrc_applied=forces)
-        for _ in range(substeps):
-            data = mjx.step(model, data)
+        with _mjx_promotion():
+            for _ in range(substeps):
+                data = mjx.step(model, data)
         # The pelvis_z DOF is a world-vertical slide at the root: its constraint force is
         # the total vertical contact force (joint limits act on their own DOF only).
         grf = data.qfrc_constraint[PELVIS_Z]
@@ -454,8 +466,8 @@ def _plain(module) -> dict:
         value = getattr(module, field.name)
         if isinstance(value, eqx.Module):
             values.update(_plain(value))
-        elif isinstance(value, str | int) and not hasattr(value, "shape"):
-            values[field.name] = value
+        elif isinstance(value, str | int | tuple) and not hasattr(value, "shape"):
+            values[field.name] = list(value) if isinstance(value, tuple) else value
         else:
             array = np.asarray(value, dtype=float)
             # JSON has no infinity: an inactive limit is written as null.

@@ -1,0 +1,188 @@
+"""Walking the knee-ankle leg: the reference stride, the Table IV/V walk, batching,
+gradients and friction identification through the MJX simulation."""
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from diffsim import InputError, replace
+from diffsim.leg import (
+    elery_joints,
+    load_reference_gait,
+    simulate_leg,
+    simulate_walking,
+    table_gains,
+    trial_loss,
+    walking_controller,
+    walking_trial,
+)
+from diffsim.leg._model import KNEE
+
+DEG = np.pi / 180
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return load_reference_gait()
+
+
+def test_reference_stride(reference):
+    # Gait2354 subject01_walk1: a 1.22 s stride, 64 % stance, knee flexion up to ~69 deg in
+    # swing, ankle plantarflexion moment peaking near 1.6 N m/kg in push-off.
+    assert reference.period == pytest.approx(1.224, abs=0.002)
+    assert reference.stance_fraction == pytest.approx(0.64, abs=0.01)
+    swing = reference.phase > reference.stance_fraction
+    assert np.max(reference.knee[swing]) / DEG == pytest.approx(69.3, abs=0.5)
+    assert np.min(reference.ankle_moment) / 75.0 == pytest.approx(-1.6, abs=0.1)
+    assert np.max(reference.grf) / (75 * 9.81) == pytest.approx(1.1, abs=0.05)
+    # The reference fits this leg: the sole stays on the ground through stance to 5 mm
+    # (the smoothing rounds off the corners at heel strike and toe-off).
+    stance = reference.grf > 20.0
+    gap = -reference.sole_height() - reference.pelvis_height_fit()
+    assert np.max(np.abs(gap[stance])) < 5e-3
+    assert reference.belt_speed() == pytest.approx(1.03, abs=0.02)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return simulate_walking(speed=1.1, strides=4).trials[0]
+
+
+def _strides(trial):
+    state = trial["controller.phase"]
+    return np.flatnonzero((state[1:] == 0) & (state[:-1] == 4)) + 1  # touchdown -> early
+
+
+def _longest_run(flags) -> int:
+    """Longest run of True: the swing, where the GRF stays under 20 N (the contact's
+    sub-50 ms chatter in stance makes shorter runs)."""
+    edges = np.diff(np.concatenate([[0], flags.astype(int), [0]]))
+    return int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
+
+
+def test_table_gains_walk(walk):
+    starts = _strides(walk)
+    assert len(starts) >= 2
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
+        knee = walk["knee.position"][a:b]
+        stance = 1.0 - _longest_run(walk["grf"][a:b] <= 20.0) / (b - a)
+        assert 0.55 < stance < 0.72  # the reference: 0.64; this walk: 0.69
+        assert 50 * DEG < np.max(knee) < 70 * DEG
+        assert (b - a) * walk.sample_period == pytest.approx(1.4, abs=0.1)
+    assert walk.kind == "walking"
+    assert walk.channels["grf"].unit == "N" and walk.channels["phase"].unit == "1"
+    assert walk.channels["knee.torque"].unit == "N m"
+    assert np.max(np.abs(walk["knee.torque"])) <= 120.0 + 1e-9
+
+
+def test_speed_outside_table_v_is_an_input_error():
+    with pytest.raises(InputError, match="Table V"):
+        simulate_walking(speed=2.5, strides=1)
+
+
+@pytest.fixture(scope="module")
+def short(reference):
+    """A 0.15 s trial from heel strike: heel contact, loading, early-stance impedance, and
+    no event (state switch, new contact) whose timing a small parameter change could move."""
+    trial = walking_trial(reference, speed=1.1, strides=0.15 / 1.167)
+    return trial, walking_controller(table_gains(1.1), reference)
+
+
+def _loss(short, reference):
+    trial, controller = short
+    base = elery_joints()
+
+    def loss(params):
+        damping, kp = params
+        joints = dataclasses.replace(base, knee=replace(base.knee, damping=damping))
+        stiffness = controller.gains.stiffness.at[0, 0].set(kp)
+        gains = dataclasses.replace(controller.gains, stiffness=stiffness)
+        return trial_loss(gains, joints, reference, trial)
+
+    return loss
+
+
+X = jnp.array([0.4169, 284.0])  # knee damping [N m s/rad], early-stance knee K_p [N m/rad]
+
+
+def test_derivatives_match_finite_differences(short, reference):
+    loss = _loss(short, reference)
+    both = jax.jit(lambda x, t: jax.jvp(loss, (x,), (t,)))  # one compile: value and jvp
+    f = lambda x: both(x, jnp.zeros(2))[0]
+    jvp = lambda x, t: both(x, t)[1]
+    # Small steps: the loss is smooth only piecewise. Contact chatter makes kinks (in K_p
+    # about 0.1 N m/rad apart here), so a step of 0.1 N m/rad already differs from the
+    # derivative by a factor 40; the derivative is exact between the kinks.
+    for i, h in enumerate([1e-4, 1e-3]):
+        tangent = jnp.zeros(2).at[i].set(1.0)
+        fd = (f(X + h * tangent) - f(X - h * tangent)) / (2 * h)
+        assert float(jvp(X, tangent)) == pytest.approx(float(fd), rel=1e-5)
+        assert abs(float(fd)) > 1e-6  # the loss does depend on it
+
+
+@pytest.mark.slow
+def test_reverse_mode_equals_forward_mode(short, reference):
+    loss = _loss(short, reference)
+    grad = jax.jit(jax.grad(loss))(X)
+    forward = jax.jit(jax.jacfwd(loss))(X)
+    np.testing.assert_allclose(grad, forward, rtol=1e-8)
+
+
+@pytest.mark.slow
+def test_vmap_over_knee_damping_equals_a_loop(short):
+    trial, controller = short
+    dampings = jnp.array([0.3, 0.9])
+    base = elery_joints()
+
+    def knee_angle(damping):
+        joints = dataclasses.replace(base, knee=replace(base.knee, damping=damping))
+        return simulate_leg(joints, controller, trial).qpos[:, KNEE]
+
+    batched = jax.jit(jax.vmap(knee_angle))(dampings)
+    single = jax.jit(knee_angle)
+    for k in range(2):
+        np.testing.assert_allclose(batched[k], single(dampings[k]), rtol=1e-9, atol=1e-12)
+    assert float(jnp.max(jnp.abs(batched[0] - batched[1]))) > 1e-5  # damping matters
+
+
+@pytest.mark.slow
+def test_ten_strides_do_not_blow_up():
+    trial = simulate_walking(speed=1.1, strides=10).trials[0]
+    starts = _strides(trial)
+    assert len(starts) >= 8
+    periods = np.diff(starts) * trial.sample_period
+    assert np.ptp(periods) < 0.03  # a (nearly) periodic walk
+    assert np.all(np.isfinite(trial["knee.position"]))
+    assert np.max(np.abs(trial["knee.velocity"])) < 20.0
+
+
+@pytest.mark.slow
+def test_identify_knee_damping_and_coulomb_through_the_walk(reference):
+    """Least squares (optimistix Levenberg-Marquardt) on a synthetic walking stride with
+    known knee damping and Coulomb friction recovers both to 5 %."""
+    import optimistix as optx
+
+    trial = walking_trial(reference, speed=1.1, strides=0.9)
+    controller = walking_controller(table_gains(1.1), reference)
+    base = elery_joints()
+    truth = jnp.array([0.9, 1.2])  # damping [N m s/rad], coulomb [N m]
+
+    def knee(params):
+        joints = dataclasses.replace(
+            base, knee=replace(base.knee, damping=params[0], coulomb=params[1])
+        )
+        return simulate_leg(joints, controller, trial).qpos[:, KNEE]
+
+    measured = jax.jit(knee)(truth)
+
+    def residual(params, _):
+        return knee(params) - measured
+
+    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10)
+    start = jnp.array([0.4, 0.4])
+    fit = optx.least_squares(eqx.filter_jit(residual), solver, start, max_steps=30)
+    np.testing.assert_allclose(fit.value, truth, rtol=0.05)
