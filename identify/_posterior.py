@@ -162,6 +162,48 @@ def sample_problem(
         progress: a rich progress bar.
         predictive_draws: posterior draws simulated for the predictive bands.
     """
+    start = prepare(
+        problem, trial_names=trial_names, std=std, priors=priors, walkers=walkers, seed=seed
+    )
+    chain = _mcmc.run_chain(
+        start.log_prob,
+        start.initial,
+        names=start.coordinates,
+        steps=steps,
+        seed=seed,
+        checkpoint=checkpoint,
+        resume=resume,
+        progress=progress,
+        say=say,
+    )
+    return _posterior_of(start, chain, problem, trial_names, predictive_draws)
+
+
+@dataclasses.dataclass(frozen=True)
+class Start:
+    """Everything a chain starts from: the log-posterior, its optimum and the walkers."""
+
+    posterior: LogPosterior
+    theta: np.ndarray  # the least-squares optimum, log noise scales at the residuals' RMS
+    initial: np.ndarray  # [walkers, theta]
+    log_prob: Callable[[np.ndarray], np.ndarray]  # emcee's vectorized log-probability
+    names: tuple[str, ...]
+    coordinates: tuple[str, ...]
+    priors: dict[str, _priors.PriorSpec]
+    likelihood: _priors.Likelihood
+    rng: np.random.Generator
+
+
+def prepare(
+    problem: FitProblem,
+    *,
+    trial_names: tuple[str, ...],
+    std: dict[str, float] | None = None,
+    priors: str | os.PathLike | None = None,
+    walkers: int | None = None,
+    seed: int = 0,
+) -> Start:
+    """The log-posterior of an output-error problem and the walkers' start about its optimum."""
     param, layout = problem.param, problem.layout
     residuals = OutputErrorResiduals(tuple(problem.problems), layout)
     k = len(param.free)
@@ -187,17 +229,13 @@ def sample_problem(
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
     coordinates = _coordinate_names(names, problem.problems, trial_names)
-    chain = _mcmc.run_chain(
-        log_prob,
-        initial,
-        names=coordinates,
-        steps=steps,
-        seed=seed,
-        checkpoint=checkpoint,
-        resume=resume,
-        progress=progress,
-        say=say,
+    return Start(
+        posterior, theta, initial, log_prob, names, tuple(coordinates), specs, likelihood, rng
     )
+
+
+def _posterior_of(start: Start, chain: _mcmc.Chain, problem, trial_names, predictive_draws):
+    posterior, rng, names, dims = start.posterior, start.rng, start.names, start.theta.size
     thetas = chain.samples()
     samples = np.asarray(physical_batch(posterior, jnp.asarray(thetas)))
     trace_rows = np.unique(
@@ -213,10 +251,10 @@ def sample_problem(
         posterior, draws, names=trial_names, lengths=lengths, sample_periods=periods, rng=rng
     )
     kept_log_prob = chain.log_prob[chain.burn :: chain.thin].reshape(-1)
-    joint = layout.joint
+    joint = problem.layout.joint
     return Posterior(
         names=names,
-        coordinates=tuple(coordinates),
+        coordinates=start.coordinates,
         units={n: _unit(n, joint) for n in names},
         samples=samples,
         thetas=thetas,
@@ -224,8 +262,8 @@ def sample_problem(
         trace=trace.reshape(len(trace_rows), chain.walkers, len(names)),
         trace_steps=trace_rows,
         chain=chain,
-        priors=specs,
-        likelihood=likelihood,
+        priors=start.priors,
+        likelihood=start.likelihood,
         predictive=predictive,
     )
 
@@ -299,3 +337,87 @@ def write_samples(path: str | os.PathLike, posterior: Posterior, *, force: bool 
             trace_steps=posterior.trace_steps,
             burn_in=np.array(posterior.chain.burn),
         )
+
+
+# -- the `diffsim identify --mcmc` step ----------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class McmcRequest:
+    """What `--mcmc` asks for, checked before any fitting starts."""
+
+    output: Path  # MODEL.json
+    walkers: int | None
+    steps: int | str
+    seed: int
+    priors: Path | None
+    resume: bool
+    force: bool
+
+    @property
+    def samples(self) -> Path:
+        return samples_path(self.output)
+
+    @property
+    def checkpoint(self) -> Path:
+        return checkpoint_path(self.output)
+
+
+def mcmc_request(
+    output, *, walkers=None, steps="2000", seed=0, priors=None, resume=False, force=False
+) -> McmcRequest:
+    """Validate the `--mcmc` options (`InputError` naming the bad one); nothing is written."""
+    from diffsim._files import check_writable
+
+    text = str(steps).strip().lower()
+    if text == "auto":
+        steps = "auto"
+    else:
+        try:
+            steps = int(text)
+        except ValueError:
+            raise InputError(f"--steps {steps!r} is not a whole number or 'auto'") from None
+        if steps < 1:
+            raise InputError(f"--steps {steps} must be at least 1")
+    if walkers is not None and (walkers < 2 or walkers % 2):
+        raise InputError(f"--walkers {walkers} must be an even number of at least 2")
+    request = McmcRequest(
+        Path(output),
+        walkers,
+        steps,
+        int(seed),
+        None if priors is None else Path(priors),
+        bool(resume),
+        bool(force),
+    )
+    if request.priors is not None:
+        _priors.read_priors(request.priors)  # a bad file fails now, not after the fit
+    if request.resume and not request.checkpoint.exists():
+        raise InputError("--resume: no checkpoint to continue", path=request.checkpoint)
+    check_writable(request.samples, force=force)
+    return request
+
+
+def sample_for_model(
+    result,
+    document: dict[str, Any],
+    request: McmcRequest,
+    *,
+    progress: bool = False,
+    say: Callable[[str], None] = print,
+) -> tuple[dict[str, Any], Posterior]:
+    """Sample the chosen model's posterior, write the samples `.npz` beside MODEL.json, and
+    return MODEL.json's document with the posterior in it."""
+    posterior = sample_posterior(
+        result.chosen,
+        priors=request.priors,
+        walkers=request.walkers,
+        steps=request.steps,
+        seed=request.seed,
+        checkpoint=request.checkpoint,
+        resume=request.resume,
+        progress=progress,
+        say=say,
+    )
+    write_samples(request.samples, posterior, force=request.force)
+    return posterior_document(document, posterior, samples_file=request.samples), posterior

@@ -325,3 +325,29 @@ def test_credible_intervals_are_calibrated_20_seeds():
     fraction, cases = coverage(range(20), steps=3000)
     print(f"coverage of 90 % intervals: {fraction:.3f} of {cases} cases")
     assert 0.80 <= fraction <= 0.98
+
+
+def test_mcmc_options_are_checked_before_any_work(tmp_path):
+    from identify._posterior import mcmc_request
+
+    out = tmp_path / "model.json"
+    assert mcmc_request(out, steps="auto").steps == "auto"
+    request = mcmc_request(out, steps=" 300 ")
+    assert request.steps == 300
+    assert request.samples == tmp_path / "model.posterior.npz"
+    assert request.checkpoint == tmp_path / "model.mcmc-checkpoint.npz"
+    for bad, match in (
+        ({"steps": "many"}, "--steps"),
+        ({"steps": "0"}, "at least 1"),
+        ({"walkers": 7}, "--walkers 7"),
+        ({"resume": True}, "no checkpoint"),
+    ):
+        with pytest.raises(InputError, match=match):
+            mcmc_request(out, **bad)
+    (tmp_path / "p.toml").write_text("[inertia]\ndistribution = 'beta'\n")
+    with pytest.raises(InputError, match="beta"):
+        mcmc_request(out, priors=tmp_path / "p.toml")
+    request.samples.write_bytes(b"old")
+    with pytest.raises(InputError, match="--force"):
+        mcmc_request(out)
+    assert mcmc_request(out, force=True).force
