@@ -23,4 +23,10 @@ from ._identify import result_document as result_document
 from ._metrics import fit_metrics as fit_metrics
 from ._metrics import fit_percent as fit_percent
 from ._metrics import ljung_box as ljung_box
+from ._posterior import Posterior as Posterior
+from ._posterior import posterior_document as posterior_document
+from ._posterior import sample_posterior as sample_posterior
+from ._posterior import samples_path as samples_path
+from ._posterior import write_samples as write_samples
+from ._report import model_report as model_report
 from ._selection import information_criteria as information_criteria
