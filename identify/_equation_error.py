@@ -155,7 +155,9 @@ def equation_error(
         if "stribeck_velocity" in fixed:
             grid = [fixed["stribeck_velocity"]]
         else:
-            speed = max(np.percentile(np.abs(np.gradient(t.position)), 90) / t.sample_period for t in trials)
+            speed = max(
+                np.percentile(np.abs(np.gradient(t.position)), 90) / t.sample_period for t in trials
+            )
             grid = np.geomspace(1e-3, 1.0, 31) * speed
         fits = [(_solve(trials, model, v, cutoff, names, fixed), v) for v in grid]
         (theta, error, X, y), vs = min(fits, key=lambda f: float(np.sum(f[0][1] ** 2)))
@@ -165,8 +167,8 @@ def equation_error(
     inverse = np.linalg.pinv(X.T @ X)
     sigma = float(np.std(error))
     std_theta = sigma * np.sqrt(np.abs(np.diag(inverse)))
-    values = dict(zip(names, theta.tolist()))
-    std = dict(zip(names, std_theta.tolist()))
+    values = dict(zip(names, theta.tolist(), strict=True))
+    std = dict(zip(names, std_theta.tolist(), strict=True))
     if vs is not None and "stribeck_velocity" in free:
         values["stribeck_velocity"] = float(vs)
         std["stribeck_velocity"] = math.nan

@@ -129,7 +129,7 @@ def identify(
     segment_duration: float = 5.0,
     cutoff: float | None = None,
     max_steps: int = 100,
-    tolerance: float = 1e-6,
+    tolerance: float = 1e-4,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -212,7 +212,7 @@ def _chirp_response(t: TrialData) -> dict:
     fr = frequency_response(t.torque, velocity, t.sample_period)
     measured = {"measured": response_trace(fr.frequency, fr.response, fr.coherence)}
     try:
-        return fit_first_order(fr).as_dict() | measured
+        return fit_first_order(fr, sample_period=t.sample_period).as_dict() | measured
     except ValueError as e:
         return {"error": str(e)} | measured
 
@@ -242,7 +242,9 @@ def _start_values(model, names, data, fixed, cutoff) -> dict[str, float]:
         if n in names:
             start[n] = max(start.get(n, 0.0), 1e-2 * scale)
     if "static" in names:
-        start["static"] = max(start.get("static", 0.0), start["coulomb"])
+        # static = coulomb would make stribeck_velocity inert (a zero Jacobian column):
+        # start with a visible Stribeck dip.
+        start["static"] = max(start.get("static", 0.0), 1.25 * start["coulomb"])
     if "stribeck_velocity" in names:
         start["stribeck_velocity"] = start.get("stribeck_velocity", 0.1 * speed)
     if model == "lugre":
@@ -310,9 +312,10 @@ def _covariance(fit: OutputErrorFit, param: Parameterisation, dof: int):
     fisher = jac.T @ jac
     cov_x = sigma2 * np.linalg.pinv(fisher)
     k = len(param.free)
-    d = param.jacobian(fit.x[:k])
+    d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
     cov = cov_x[:k, :k] * np.outer(d, d)
-    return cov, fisher[:k, :k] * np.outer(1 / d, 1 / d) if k else fisher[:0, :0]
+    safe = np.where(d != 0, d, 1.0)
+    return cov, fisher[:k, :k] / np.outer(safe, safe)
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:

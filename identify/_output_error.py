@@ -36,7 +36,9 @@ from diffsim import controllers
 from ._data import TrialData
 from ._parameters import Parameterisation
 
-_CONTINUITY = 10.0  # weight of a continuity gap relative to one sample's position error
+_DIVERGED = 1e8  # residual of a sample whose simulation diverged [noise units]
+_CONTINUITY = 10.0
+_FIRST_STEP = 10.0  # weight of a continuity gap relative to one sample's position error
 
 
 class TrialProblem(eqx.Module):
@@ -219,7 +221,7 @@ def _combine(problem: TrialProblem, position, end_velocity, nuisance):
     errors = ((predicted - problem.measured) * problem.weight).ravel()
     gap_q = (position[:-1, -1] - nuisance["initial_position"][1:]) * problem.continuity_position
     gap_v = (end_velocity[:-1] - nuisance["initial_velocity"][1:]) * problem.continuity_velocity
-    return jnp.concatenate([errors, gap_q, gap_v])
+    return _finite(jnp.concatenate([errors, gap_q, gap_v]), _DIVERGED)
 
 
 def trial_residuals(joint, z, problem: TrialProblem, substeps: int) -> Float[Array, " residuals"]:
@@ -242,7 +244,13 @@ def _trial_tangent(problem, t_shared, t_z, d_position, d_end_velocity):
     errors = ((dq + t_offset) * problem.weight).ravel()
     gap_q = (dq[:-1, -1] - t_q0[1:]) * problem.continuity_position
     gap_v = (dv_end[:-1] - t_v0[1:]) * problem.continuity_velocity
-    return jnp.concatenate([errors, gap_q, gap_v])
+    return _finite(jnp.concatenate([errors, gap_q, gap_v]), 0.0)
+
+
+def _finite(r, fill: float):
+    """A step into parameters where the simulation diverges gets a huge, finite residual (so
+    the trust region rejects it) instead of a NaN that would end the solve."""
+    return jnp.where(jnp.isfinite(r), r, fill)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -275,7 +283,10 @@ def residuals(x, param: Parameterisation, problems, layout: Layout):
     shared, parts = split(x, param, layout)
     joint = joint_of(param.physical(shared), layout)
     return jnp.concatenate(
-        [trial_residuals(joint, z, p, layout.substeps) for z, p in zip(parts, problems)]
+        [
+            trial_residuals(joint, z, p, layout.substeps)
+            for z, p in zip(parts, problems, strict=True)
+        ]
     )
 
 
@@ -286,7 +297,7 @@ def _residuals_jvp(primals, tangents):
     shared, parts = split(x, param, layout)
     t_shared, t_parts = split(tx if tx is not None else jnp.zeros_like(x), param, layout)
     values, derivatives = [], []
-    for z, t_z, problem in zip(parts, t_parts, problems):
+    for z, t_z, problem in zip(parts, t_parts, problems, strict=True):
         position, end_velocity, d_position, d_end_velocity, nuisance = _trial_linearised(
             shared, z, param, problem, layout
         )
@@ -297,14 +308,24 @@ def _residuals_jvp(primals, tangents):
 
 @eqx.filter_jit
 def _solve(x0, param, problems, layout: Layout, rtol: float, atol: float, max_steps: int):
-    def fn(x, args):
-        return residuals(x, *args)
+    args = (param, problems, layout)
+    # Levenberg-Marquardt damps every coordinate alike, but the columns of J differ by many
+    # orders of magnitude (a mass in kg, an initial velocity); solve in u = d (x - x0), d the
+    # column norms of J at the start (Marquardt's scaling, frozen), so each column has norm 1.
+    d = jnp.linalg.norm(jax.jacfwd(residuals)(x0, *args), axis=0)
+    # An inert column must not get a huge step; and the first trust region (|u| ~ 1) is
+    # shrunk by _FIRST_STEP so that a poor start does not leap into a far basin.
+    d = jnp.maximum(d, 1e-6 * jnp.max(d)) * _FIRST_STEP
+
+    def fn(u, args):
+        return residuals(x0 + u / d, *args)
 
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    args = (param, problems, layout)
-    solution = optx.least_squares(fn, solver, x0, args, max_steps=max_steps, throw=False)
-    x = solution.value
-    return x, solution.result, solution.stats["num_steps"], fn(x, args), jax.jacfwd(fn)(x, args)
+    u0 = jnp.zeros_like(x0)
+    solution = optx.least_squares(fn, solver, u0, args, max_steps=max_steps, throw=False)
+    x = x0 + solution.value / d
+    r, jacobian = residuals(x, *args), jax.jacfwd(residuals)(x, *args)
+    return x, solution.result, solution.stats["num_steps"], r, jacobian
 
 
 @dataclasses.dataclass(frozen=True)

@@ -67,7 +67,7 @@ def _kind_and_scale(name: str, start: float, bounds) -> tuple[str, float, float]
 
 def _forward(kind: str, x, scale, center, low, high):
     if kind == "log":
-        return scale * jnp.exp(x)
+        return scale * jnp.exp(jnp.clip(x, -40.0, 40.0))
     if kind == "softplus":
         return scale * jax.nn.softplus(x) / _LOG2
     if kind == "linear":
@@ -107,7 +107,7 @@ class Parameterisation(eqx.Module):
         """name -> value (JAX scalars) of every parameter, from the unconstrained vector."""
         values = {
             n: _forward(k, x[i], self.scale[i], self.center[i], self.low[i], self.high[i])
-            for i, (n, k) in enumerate(zip(self.free, self.kinds))
+            for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True))
         }
         values.update({n: self.fixed_values[i] for i, n in enumerate(self.fixed)})
         return values
@@ -118,15 +118,18 @@ class Parameterisation(eqx.Module):
         return np.array(
             [
                 _inverse(k, float(values[n]), *(float(v[i]) for v in a))
-                for i, (n, k) in enumerate(zip(self.free, self.kinds))
+                for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True))
             ]
         )
 
     def jacobian(self, x) -> np.ndarray:
         """dp/dx of the free parameters, the diagonal of the transform's Jacobian [free]."""
         x = jnp.asarray(x)
-        tangent = jax.jvp(lambda x: jnp.stack(list(self.physical(x).values())[: len(self.free)]),
-                          (x,), (jnp.ones_like(x),))[1]
+        tangent = jax.jvp(
+            lambda x: jnp.stack(list(self.physical(x).values())[: len(self.free)]),
+            (x,),
+            (jnp.ones_like(x),),
+        )[1]
         return np.asarray(tangent)
 
 

@@ -1,0 +1,123 @@
+"""`diffsim identify`: fit one joint's parameters to recorded trials -> MODEL.json."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "identify a joint's inertia, friction and gravity terms from recordings (.mcap)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recordings", nargs="+", metavar="REC.mcap", help="recordings to fit")
+    parser.add_argument(
+        "--trial", action="append", metavar="NAME", help="fit only these trials (repeatable)"
+    )
+    parser.add_argument(
+        "--friction",
+        required=True,
+        choices=("viscous", "coulomb", "stribeck", "lugre", "auto"),
+        help="friction model; auto fits all four and chooses by BIC",
+    )
+    parser.add_argument(
+        "--fix", action="append", metavar="NAME=VALUE", help="hold a parameter (SI units)"
+    )
+    parser.add_argument(
+        "--bounds", action="append", metavar="NAME=LO:HI", help="keep a parameter inside"
+    )
+    parser.add_argument(
+        "--validate", action="append", default=[], metavar="REC.mcap", help="held-out recordings"
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
+    parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
+
+
+def _trials(paths, names, read_recording, InputError):
+    trials = []
+    for path in paths:
+        trials.extend(read_recording(path).trials)
+    if names:
+        known = {t.name for t in trials}
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise InputError(f"--trial {missing[0]!r}: no such trial (have: {sorted(known)})")
+        trials = [t for t in trials if t.name in names]
+    return trials
+
+
+def run(args: argparse.Namespace) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+    from rich.console import Console
+
+    from identify import identify, result_document
+    from identify._parameters import parse_assignments, parse_bounds
+
+    from .._errors import InputError
+    from .._files import check_writable, write_json
+    from .._mcap import read_recording
+
+    check_writable(args.output, force=args.force)  # before any work
+    fix = parse_assignments(args.fix, "--fix")
+    bounds = parse_bounds(args.bounds)
+    trials = _trials(args.recordings, args.trial, read_recording, InputError)
+    validate = _trials(args.validate, None, read_recording, InputError)
+    console = Console(stderr=True)
+    with console.status("identifying") as status:
+        result = identify(
+            trials,
+            friction=args.friction,
+            fix=fix,
+            bounds=bounds,
+            validate=validate,
+            progress=lambda stage: status.update(stage),
+        )
+    write_json(args.output, result_document(result), force=args.force)
+    _summary(Console(), result, args.output)
+    for warning in result.warnings:
+        print(f"diffsim identify: warning: {warning}", file=sys.stderr)
+    return 0
+
+
+def _summary(console, result, output) -> None:
+    from rich.table import Table
+
+    fit = result.chosen
+    table = Table(title=f"{result.joint} joint, {fit.friction} friction -> {output}")
+    for column in ("parameter", "value", "std", "unit"):
+        table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
+    from diffsim._units import parameter_unit
+
+    for name, value in fit.values.items():
+        std = "fixed" if name in fit.fixed else f"{fit.std[name]:.3g}"
+        table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint))
+    console.print(table)
+    trials = Table(title="fit per trial (position)")
+    for column in ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p"):
+        trials.add_column(column, justify="right")
+    rows = [(t, "") for t in fit.trials] + [(t, " (validation)") for t in result.validation]
+    for t, tag in rows:
+        m = t["metrics"]
+        trials.add_row(
+            t["name"] + tag,
+            f"{m['rmse']:.3g}",
+            f"{m['relative_error_percent']:.3g}",
+            f"{m['fit_percent']:.4g}",
+            f"{m['ljung_box']['p_value']:.2g}",
+        )
+    console.print(trials)
+    if len(result.fits) > 1:
+        criteria = Table(title="model selection")
+        for column in ("friction", "AIC", "BIC"):
+            criteria.add_column(column, justify="right")
+        for name, f in result.fits.items():
+            mark = " *" if name == fit.friction else ""
+            criteria.add_row(name + mark, f"{f.criteria['aic']:.1f}", f"{f.criteria['bic']:.1f}")
+        console.print(criteria)
+    optimiser = fit.optimiser
+    console.print(
+        f"{optimiser['status']} after {optimiser['iterations']} iterations, "
+        f"{result.wall_time:.1f} s"
+    )

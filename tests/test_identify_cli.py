@@ -1,0 +1,134 @@
+"""`diffsim identify` end to end: recordings in, MODEL.json out, readable by load_model."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import diffsim as ds
+from diffsim._cli import main
+from diffsim._mcap import read_recording, write_recording
+from tests.conftest import ROOT
+
+TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3}
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """A 4 s torque chirp of a Coulomb joint, encoder and noise, as an MCAP recording."""
+    joint = ds.Joint(**TRUTH, friction="coulomb")
+    inputs = ds.torque_chirp(duration=4.0, f1=10.0, amplitude=1.0)
+    trajectory = ds.simulate(
+        joint,
+        ds.controllers.Playback(),
+        inputs,
+        substeps=10,
+        sensor=ds.Sensor.encoder(16384, noise_std=1e-4),
+        key=jax.random.PRNGKey(0),
+    )
+    trial = ds.Trial(
+        "chirp",
+        "chirp",
+        "rotary",
+        np.asarray(inputs.time),
+        {
+            "position": ds.Channel(np.asarray(trajectory.measured_position), "rad"),
+            "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
+        },
+    )
+    path = tmp_path_factory.mktemp("rec") / "chirp.mcap"
+    write_recording(path, ds.Recording((trial,)))
+    return path
+
+
+@pytest.fixture(scope="module")
+def model(recording, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out") / "model.json"
+    code = main(["identify", str(recording), "--friction", "coulomb", "-o", str(out)])
+    assert code == 0
+    return out
+
+
+def test_writes_a_model_that_load_model_reads_with_the_truth_inside(model):
+    loaded = ds.load_model(model)
+    assert loaded.joint.friction == "coulomb"
+    doc = json.loads(model.read_text())
+    assert doc["version"] == 1 and doc["joint"] == "rotary"
+    for name, truth in TRUTH.items():
+        entry = doc["parameters"][name]
+        assert entry["value"] == pytest.approx(truth, rel=0.03), name
+        assert entry["unit"] == ds._units.parameter_unit(name, "rotary")
+        lo, hi = entry["ci95"]
+        assert lo < entry["value"] < hi and entry["std"] > 0
+    k = len(doc["free"])
+    assert np.allclose(np.diag(doc["correlation"]), 1.0) and len(doc["covariance"]) == k
+    trial = doc["trials"][0]
+    assert trial["name"] == "chirp" and trial["metrics"]["fit_percent"] > 99
+    assert 0 <= trial["metrics"]["ljung_box"]["p_value"] <= 1
+    assert doc["optimiser"]["iterations"] > 0 and doc["optimiser"]["status"]
+    assert "chirp" in doc["frequency_response"]
+
+
+def test_refuses_to_overwrite_without_force(recording, model, capsys):
+    before = model.read_text()
+    code = main(["identify", str(recording), "--friction", "coulomb", "-o", str(model)])
+    assert code == 2
+    assert "--force" in capsys.readouterr().err
+    assert model.read_text() == before
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--fix", "inertia=abc"], "--fix 'inertia=abc'"),
+        (["--fix", "mass=1"], "unknown parameter 'mass'"),
+        (["--bounds", "damping=2:1"], "LO must be below HI"),
+        (["--trial", "nope"], "--trial 'nope'"),
+    ],
+)
+def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
+    recording, tmp_path, capsys, extra, message
+):
+    out = tmp_path / "model.json"
+    code = main(["identify", str(recording), "--friction", "coulomb", "-o", str(out), *extra])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_shipped_free_swing_identifies_ratios_with_gravity(tmp_path):
+    path = ROOT / "recordings" / "free_swing.mcap"
+    if not path.exists():
+        pytest.skip("recordings/free_swing.mcap not built yet")
+    out = tmp_path / "swing.json"
+    assert main(["identify", str(path), "--friction", "coulomb", "-o", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["parameters"]["inertia"] == {**doc["parameters"]["inertia"], "value": 1.0}
+    assert any("inertia is fixed to 1" in n for n in doc["notes"])
+    assert doc["parameters"]["gravity"]["value"] > 0
+    assert doc["trials"][0]["metrics"]["rmse"] < np.deg2rad(1.0)
+
+
+@pytest.mark.slow
+def test_shipped_emps_replays_within_0_05_percent(tmp_path):
+    path = ROOT / "recordings" / "emps.mcap"
+    if not path.exists():
+        pytest.skip("recordings/emps.mcap not built yet")
+    out = tmp_path / "emps.json"
+    assert main(["identify", str(path), "--friction", "coulomb", "-o", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    p = {n: e["value"] for n, e in doc["parameters"].items()}
+    assert p["inertia"] == pytest.approx(95.1089, rel=0.01)
+    assert p["damping"] == pytest.approx(203.5034, rel=0.02)
+    assert p["coulomb"] == pytest.approx(20.3935, rel=0.03)
+    assert p["offset"] == pytest.approx(-3.1648, abs=0.2)
+    assert doc["controller"]["type"] == "cascade"
+    # Replay the closed loop with the identified model and the copied controller.
+    model = ds.load_model(out)
+    trial = read_recording(path).trials[0]
+    inputs = ds.inputs_from_trial(trial)
+    trajectory = ds.simulate(model.joint, model.controller, inputs, substeps=10)
+    q = trial["position"]
+    assert np.linalg.norm(np.asarray(trajectory.position) - q) / np.linalg.norm(q) < 5e-4

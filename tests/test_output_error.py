@@ -1,0 +1,139 @@
+"""Output error: transforms, the block-structured Jacobian, and recovery of known joints.
+
+The 20-seed Stribeck sweep, EMPS and the real free swing are `slow` (minutes on two cores).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import diffsim as ds
+from identify import _identify as I
+from identify import _output_error as O
+from identify import identify, trial_data
+from identify._parameters import parameterise
+
+TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
+
+
+def _trial(name, kind, joint, inputs, seed, substeps=10, torque=True):
+    sensor = ds.Sensor.encoder(4096 * 4, noise_std=1e-4)
+    trajectory = ds.simulate(
+        joint,
+        ds.controllers.Playback(),
+        inputs,
+        substeps=substeps,
+        sensor=sensor,
+        key=jax.random.PRNGKey(seed),
+    )
+    channels = {"position": ds.Channel(np.asarray(trajectory.measured_position), "rad")}
+    if torque:
+        channels["torque"] = ds.Channel(np.asarray(inputs.torque), "N m")
+    return ds.Trial(name, kind, "rotary", np.asarray(inputs.time), channels)
+
+
+def test_transforms_round_trip_respect_bounds_and_have_the_right_derivative():
+    start = {"inertia": 0.07, "damping": 0.4, "offset": -0.1, "gravity_angle": 0.2}
+    param = parameterise(tuple(start), start, bounds={"damping": (0.1, 1.0)})
+    x = param.internal(start)
+    values = param.physical(jnp.asarray(x))
+    for name, value in start.items():
+        assert float(values[name]) == pytest.approx(value, rel=1e-9, abs=1e-12)
+    far = param.physical(jnp.asarray(x + 50.0))
+    assert 0.1 <= float(far["damping"]) <= 1.0
+    h = 1e-6
+    for i, name in enumerate(param.free):
+        step = np.zeros_like(x)
+        step[i] = h
+        up = float(param.physical(jnp.asarray(x + step))[name])
+        down = float(param.physical(jnp.asarray(x - step))[name])
+        assert param.jacobian(x)[i] == pytest.approx((up - down) / (2 * h), rel=1e-6)
+
+
+def test_block_jacobian_equals_plain_forward_mode():
+    joint = ds.Joint(**TRUTH, friction="stribeck")
+    chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=2.0, f1=5.0), 0)
+    swing = _trial(
+        "swing",
+        "free_swing",
+        ds.replace(joint, gravity=2.0),
+        ds.free_swing(duration=1.0, initial_position=1.0),
+        1,
+        torque=False,
+    )
+    data = [trial_data(chirp), trial_data(swing)]
+    options = I._Options(substeps=4, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-4)
+    names = I.physical_names("stribeck", joint="rotary", torque=True, gravity=True)
+    start = I._start_values("stribeck", names, data, {}, None)
+    param = parameterise(names, start)
+    problems = tuple(I._problems(data, "rotary", options))
+    assert problems[0].segments == 4
+    layout = O.Layout("stribeck", "rotary", 4, tuple(p.nuisance_size for p in problems))
+    x = jnp.asarray(np.concatenate([param.internal(start), 0.01 * np.ones(sum(layout.sizes))]))
+
+    def plain(x):
+        shared, parts = O.split(x, param, layout)
+        joint = O.joint_of(param.physical(shared), layout)
+        return jnp.concatenate(
+            [O.trial_residuals(joint, z, p, 4) for z, p in zip(parts, problems, strict=True)]
+        )
+
+    structured = jax.jacfwd(O.residuals)(x, param, problems, layout)
+    reference = jax.jacfwd(plain)(x)
+    np.testing.assert_allclose(
+        structured, reference, rtol=1e-7, atol=1e-7 * np.abs(reference).max()
+    )
+    np.testing.assert_allclose(O.residuals(x, param, problems, layout), plain(x), rtol=1e-12)
+
+
+def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
+    joint = ds.Joint(inertia=0.07, damping=0.4)
+    chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=4.0, f1=10.0), 3)
+    result = identify([chirp], friction="viscous", segment_duration=1.0)
+    for name, truth in (("inertia", 0.07), ("damping", 0.4)):
+        value, std = result.values[name], result.std[name]
+        assert value == pytest.approx(truth, rel=0.01), name
+        assert abs(value - truth) < 4 * std + 1e-3 * truth, name  # the interval is honest
+    assert result.chosen.optimiser["success"]
+    assert result.chosen.trials[0]["segments"] == 4
+    # At the optimum the residual is the sensor's noise (1e-4 rad plus quantisation).
+    rmse = result.chosen.trials[0]["metrics"]["rmse"]
+    assert 0.8e-4 < rmse < 2.5e-4
+
+
+def _sweep_case(seed, data_substeps=10):
+    joint = ds.Joint(**TRUTH, friction="stribeck")
+    chirp = _trial(
+        "chirp",
+        "chirp",
+        joint,
+        ds.torque_chirp(duration=20.0, f1=10.0),
+        2 * seed,
+        substeps=data_substeps,
+    )
+    swing = _trial(
+        "swing",
+        "free_swing",
+        ds.replace(joint, gravity=2.0),
+        ds.free_swing(duration=6.0, initial_position=1.5),
+        2 * seed + 1,
+        substeps=data_substeps,
+        torque=False,
+    )
+    return identify([chirp, swing], friction="stribeck", segment_duration=1.0)
+
+
+@pytest.mark.slow
+def test_stribeck_sweep_over_20_seeds():
+    truth = dict(TRUTH, gravity=2.0)
+    covered = cases = 0
+    for seed in range(20):
+        result = _sweep_case(seed)
+        for name in ("inertia", "damping", "coulomb", "static"):
+            assert result.values[name] == pytest.approx(truth[name], rel=0.03), (seed, name)
+        assert result.values["stribeck_velocity"] == pytest.approx(0.05, rel=0.15), seed
+        for name, value in truth.items():
+            cases += 1
+            covered += abs(result.values[name] - value) <= 1.96 * result.std[name]
+    assert covered >= 0.85 * cases
