@@ -38,6 +38,13 @@ class DegreesWarning(UserWarning):
     """An angle given as rad looks like degrees."""
 
 
+class GapWarning(UserWarning):
+    """The time channel has a gap: a spacing above `GAP_FACTOR` x its median."""
+
+
+GAP_FACTOR = 1.5  # as `diffsim inspect` counts gaps: a dropped sample at least
+
+
 @dataclasses.dataclass(frozen=True)
 class ChannelSpec:
     """One parsed `ROLE=SOURCE[*SCALE][:UNIT]`; `unit` None means the values are SI already."""
@@ -106,6 +113,7 @@ def import_log(
 
     Warns:
         DegreesWarning: a rotary position or reference taken as rad that looks like degrees.
+        GapWarning: the time channel has gaps (the first one named).
     """
     path = Path(src)
     specs = _check_arguments(kind, joint, rate, skip_rows, channels)
@@ -121,6 +129,8 @@ def import_log(
     time_spec = next((s for s in specs if s.role == "time"), None)
     samples = values[specs[0].role].size
     time = _time(values.pop("time", None), time_spec, rate, source, samples)
+    if time_spec is not None:
+        _warn_if_gaps(time, time_spec, source)
     for s in specs:
         if s.role in ("position", "reference") and joint == "rotary" and s.unit in (None, "rad"):
             _warn_if_degrees(values[s.role], s, path)
@@ -208,6 +218,22 @@ def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: i
             path=source.path,
         )
     return time
+
+
+def _warn_if_gaps(time: np.ndarray, spec: ChannelSpec, source) -> None:
+    spacing = np.diff(time)
+    median = float(np.median(spacing))
+    gaps = np.flatnonzero(spacing > GAP_FACTOR * median)
+    if gaps.size:
+        k = int(gaps[0])
+        warnings.warn(
+            f"{source.path}: {source.describe(spec.source)}: a gap of {spacing[k]:.6g} s "
+            f"({spacing[k] / median:.3g} x the median spacing {median:.6g} s) between "
+            f"{source.locate(k)} (t = {time[k]:.6g} s) and {source.locate(k + 1)}; "
+            f"{gaps.size} gap(s) in all (diffsim inspect lists them)",
+            GapWarning,
+            stacklevel=3,
+        )
 
 
 def _warn_if_degrees(angle: np.ndarray, spec: ChannelSpec, path: Path) -> None:

@@ -34,7 +34,7 @@ from mcap.writer import CompressionType, Writer
 
 from ._errors import InputError
 from ._files import atomic_open
-from ._recording import Channel, Recording, Trial
+from ._recording import JOINTS, KINDS, Channel, Recording, Trial
 
 FORMAT = "diffsim.recording"
 VERSION = 1
@@ -263,9 +263,13 @@ def _recording(records: Iterable, path: Path) -> Recording:
         raise InputError(f"malformed {FORMAT!r} metadata: {_why(e)}", path=path) from None
     if version > VERSION:
         raise InputError(f"format version {version}; this diffsim reads up to {VERSION}", path=path)
+    if not isinstance(names, list) or not names:
+        raise InputError(f"no trials (the {FORMAT!r} metadata lists {names!r})", path=path)
     by_topic = {c.topic: c for c in channels.values()}
     trials = []
     for name in names:
+        if names.count(name) > 1:
+            raise InputError(f"trial {name!r} is listed more than once", path=path)
         document = metadata.get(_TRIAL_PREFIX + str(name))
         if document is None:
             raise InputError(f"trial {name!r}: no {_TRIAL_PREFIX}{name} metadata", path=path)
@@ -288,10 +292,19 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
     if channel is None:
         raise InputError(f"{where}: no channel on topic {topic!r}", path=path)
     _check_schema(schemas.get(channel.schema_id), channel, ["t", *roles], where, path)
+    if kind not in KINDS or joint not in JOINTS:
+        bad = f"kind {kind!r}" if kind not in KINDS else f"joint {joint!r}"
+        raise InputError(f"{where}: unknown {bad} (known: {KINDS} and {JOINTS})", path=path)
     rows = messages.get(channel.id, [])
     if len(rows) != samples:
         raise InputError(f"{where}: {len(rows)} messages, metadata says {samples}", path=path)
+    if samples < 2:
+        raise InputError(f"{where}: {samples} sample(s); a trial needs 2", path=path)
+    missing = [r for r in roles if not isinstance(units, dict) or r not in units]
+    if missing:
+        raise InputError(f"{where}, channel {missing[0]!r}: no unit in the metadata", path=path)
     columns = _columns(rows, ["t", *roles], where, path)
+    _check_time(columns[0], where, path)
     return Trial(
         name=name,
         kind=kind,
@@ -327,4 +340,24 @@ def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list
         if not all(type(v) in (float, int) for v in values):  # bool is not a number here
             raise InputError(f"{where}, sample {k}: a value is not a number: {values}", path=path)
         table.append(values)
-    return list(np.array(table, dtype=np.float64).reshape(len(rows), len(keys)).T)
+    columns = list(np.array(table, dtype=np.float64).reshape(len(rows), len(keys)).T)
+    # JSON from other writers may hold NaN or Infinity, which json.loads accepts.
+    for key, column in zip(keys, columns, strict=True):
+        bad = np.flatnonzero(~np.isfinite(column))
+        if bad.size:
+            raise InputError(
+                f"{where}, channel {key!r}, sample {bad[0]}: {column[bad[0]]} is not finite",
+                path=path,
+            )
+    return columns
+
+
+def _check_time(time: np.ndarray, where: str, path: Path) -> None:
+    bad = np.flatnonzero(~(np.diff(time) > 0))
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise InputError(
+            f"{where}, sample {k}: time {float(time[k])!r} s does not strictly increase "
+            f"(previous sample: {float(time[k - 1])!r} s)",
+            path=path,
+        )

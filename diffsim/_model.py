@@ -23,7 +23,7 @@ from . import controllers as C
 from ._errors import InputError
 from ._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
 from ._sensor import Sensor
-from ._units import parameter_unit
+from ._units import MAX_SAMPLE_RATE, parameter_unit
 
 VERSION = 1
 
@@ -51,6 +51,7 @@ _NONNEGATIVE = {
     "delay",
 }
 _MAY_BE_INFINITE = {"torque_limit", "lower_limit", "upper_limit"}
+_MAX_DELAY = 10_000  # [controller samples]: the delay sizes a buffer carried every tick
 
 CONTROLLERS: dict[str, type[C.AbstractController]] = {
     "playback": C.Playback,
@@ -102,7 +103,19 @@ def joint_from_parameters(
             raise InputError(f"unknown parameter {name!r}", path=path)
         values[name] = _check_value(name, value, path)
     if "delay" in values:
+        if not (values["delay"].is_integer() and 0 <= values["delay"] <= _MAX_DELAY):
+            raise InputError(
+                f"parameter 'delay': value {values['delay']} must be a whole number of "
+                f"controller samples from 0 to {_MAX_DELAY}",
+                path=path,
+            )
         values["delay"] = int(values["delay"])
+    if values.get("lower_limit", -math.inf) >= values.get("upper_limit", math.inf):
+        raise InputError(
+            f"parameter 'lower_limit' {values['lower_limit']} must be below 'upper_limit' "
+            f"{values['upper_limit']}",
+            path=path,
+        )
     return replace(Joint(friction=friction, kind=kind, terms=terms_for(values)), **values)
 
 
@@ -130,6 +143,8 @@ def joint_parameters(joint: Joint, names=None) -> dict[str, float]:
 
 def controller_from_spec(spec: Mapping[str, Any], *, path=None) -> C.AbstractController:
     """A controller from {"type": ..., gains..., "inner": {...}}."""
+    if not isinstance(spec, Mapping):
+        raise InputError(f"'controller' must be an object, got {spec!r}", path=path)
     spec = dict(spec)
     kind = spec.pop("type", None)
     if kind not in CONTROLLERS:
@@ -137,13 +152,20 @@ def controller_from_spec(spec: Mapping[str, Any], *, path=None) -> C.AbstractCon
     spec.pop("sample_rate", None)
     kwargs: dict[str, Any] = {}
     if "inner" in spec:
+        if not isinstance(spec["inner"], Mapping):
+            raise InputError(
+                f"controller {kind!r}: 'inner' must be an object, got {spec['inner']!r}", path=path
+            )
         kwargs["inner"] = controller_from_spec(spec.pop("inner"), path=path)
-    if "velocity_cutoff" in spec:
-        kwargs["velocity"] = C.BackwardDifference(float(spec.pop("velocity_cutoff")))
     for name, value in spec.items():
         if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
             raise InputError(f"controller gain {name!r}: {value!r} is not a number", path=path)
+        # An unlimited saturation is +inf; any other infinite gain is a mistake.
+        if math.isinf(value) and not (name == "saturation" and value > 0):
+            raise InputError(f"controller gain {name!r}: {value} is not finite", path=path)
         kwargs[name] = float(value)
+    if "velocity_cutoff" in kwargs:
+        kwargs["velocity"] = C.BackwardDifference(kwargs.pop("velocity_cutoff"))
     try:
         return CONTROLLERS[kind](**kwargs)
     except TypeError as e:
@@ -191,14 +213,21 @@ def parse_model(document: Mapping[str, Any], *, path=None) -> Model:
         rate = document["controller"].get("sample_rate")
         if rate is not None:
             rate = _check_value("sample_rate", rate, path)
-            if rate <= 0:
-                raise InputError(f"controller sample_rate {rate} must be > 0", path=path)
+            if not 0 < rate <= MAX_SAMPLE_RATE:
+                raise InputError(
+                    f"controller sample_rate {rate:g} Hz must be > 0 and at most "
+                    f"{MAX_SAMPLE_RATE:g}",
+                    path=path,
+                )
     if document.get("sensor"):
         s = document["sensor"]
-        sensor = Sensor(
-            _check_value("resolution", s.get("resolution", 0.0), path),
-            _check_value("noise_std", s.get("noise_std", 0.0), path),
-        )
+        if not isinstance(s, Mapping):
+            raise InputError(f"'sensor' must be an object, got {s!r}", path=path)
+        values = {n: _check_value(n, s.get(n, 0.0), path) for n in ("resolution", "noise_std")}
+        for name, value in values.items():
+            if value < 0:
+                raise InputError(f"sensor {name!r}: value {value} must be >= 0", path=path)
+        sensor = Sensor(values["resolution"], values["noise_std"])
     return Model(joint, controller, rate, sensor, document)
 
 

@@ -34,6 +34,10 @@ _TO_SI: dict[str, tuple[str, float]] = {
 
 UNITS = tuple(_TO_SI)
 
+# The largest sample rate taken as meant [Hz]: above it a rate is a typo (1e12) or a period
+# given as a rate, and k / rate time grids or per-tick buffers would not fit in memory.
+MAX_SAMPLE_RATE = 1e7
+
 # role -> SI unit for (rotary, prismatic)
 _ROLE_UNITS: dict[str, tuple[str, str]] = {
     "time": ("s", "s"),

@@ -55,7 +55,7 @@ def _samples(model_path, document: dict):
 def _gains(path, document: dict):
     from identify._report import gains_section
 
-    gains = _read_json(path, "gains")
+    gains = _check_gains(_read_json(path, "gains"), path)
     values = {n: e.get("value") for n, e in document["parameters"].items()}
     kp = gains.get("gains", {}).get("kp", {}).get("value")
     kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
@@ -73,6 +73,24 @@ def _gains(path, document: dict):
     return gains_section(gains, regions)
 
 
+def _check_gains(gains: dict, path) -> dict:
+    """Each gain an object with a finite number "value" (what the report prints and plots)."""
+    import math
+
+    from .._errors import InputError
+
+    section = gains.get("gains", {})
+    if not isinstance(section, dict):
+        raise InputError(f"'gains' must be an object, got {section!r}", path=path)
+    for name, entry in section.items():
+        value = entry.get("value") if isinstance(entry, dict) else None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"gain {name!r} must be an object with a number 'value'", path=path)
+        if not math.isfinite(value):
+            raise InputError(f"gain {name!r}: value {value} is not finite", path=path)
+    return gains
+
+
 def run(args: argparse.Namespace) -> int:
     from .._errors import InputError
     from .._files import atomic_open, check_writable
@@ -81,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
     document = _read_json(args.model, "model")
     if not isinstance(document.get("parameters"), dict) or not document["parameters"]:
         raise InputError("'parameters' must be a non-empty object", path=args.model)
+    from .._model import parse_model
+
+    parse_model(document, path=args.model)  # the same checks as every other reader's
     from identify._report import model_report
 
     gains = _gains(args.gains, document) if args.gains else None
