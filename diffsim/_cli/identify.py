@@ -30,6 +30,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
+    mcmc = parser.add_argument_group("posterior by MCMC (emcee, from the least-squares optimum)")
+    mcmc.add_argument(
+        "--mcmc", action="store_true", help="sample the posterior; samples to MODEL.posterior.npz"
+    )
+    mcmc.add_argument(
+        "--walkers", type=int, metavar="N", help="ensemble size (default 2 max(16, dims + 1))"
+    )
+    mcmc.add_argument(
+        "--steps",
+        default="2000",
+        metavar="N",
+        help="chain length, or 'auto': until 50 autocorrelation times",
+    )
+    mcmc.add_argument("--seed", type=int, default=0, metavar="S", help="walkers' start and moves")
+    mcmc.add_argument(
+        "--priors", metavar="PRIORS.toml", help="override the default priors and the likelihood"
+    )
+    mcmc.add_argument(
+        "--resume", action="store_true", help="continue the chain of MODEL.mcmc-checkpoint.npz"
+    )
 
 
 def _trials(paths, names, read_recording, InputError):
@@ -60,6 +80,19 @@ def run(args: argparse.Namespace) -> int:
     from .._mcap import read_recording
 
     check_writable(args.output, force=args.force)  # before any work
+    request = None
+    if args.mcmc or args.resume:
+        from identify._posterior import mcmc_request
+
+        request = mcmc_request(
+            args.output,
+            walkers=args.walkers,
+            steps=args.steps,
+            seed=args.seed,
+            priors=args.priors,
+            resume=args.resume,
+            force=args.force,
+        )
     fix = parse_assignments(args.fix, "--fix")
     bounds = parse_bounds(args.bounds)
     trials = _trials(args.recordings, args.trial, read_recording, InputError)
@@ -74,7 +107,16 @@ def run(args: argparse.Namespace) -> int:
             validate=validate,
             progress=lambda stage: status.update(stage),
         )
-    write_json(args.output, result_document(result), force=args.force)
+    document = result_document(result)
+    if request is not None:
+        from identify._posterior import sample_for_model
+
+        document, posterior = sample_for_model(
+            result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
+        )
+        for warning in posterior.chain.warnings:
+            print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
+    write_json(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {warning}", file=sys.stderr)
