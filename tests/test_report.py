@@ -278,11 +278,9 @@ def test_render_escapes_and_orders_blocks():
 
 
 @pytest.mark.filterwarnings("ignore")
-def test_end_to_end_identify_sample_report(tmp_path):
-    """A synthetic chirp: least squares, MCMC, MODEL.json + npz, then the report."""
+def test_end_to_end_identify_mcmc_resume_report(tmp_path, capsys):
+    """A synthetic chirp: `diffsim identify --mcmc`, interrupted and resumed, then the report."""
     import diffsim
-    import identify
-    from identify._posterior import posterior_document, samples_path, write_samples
 
     truth = {"inertia": 0.05, "damping": 0.2}
     model = diffsim.parse_model(
@@ -295,27 +293,40 @@ def test_end_to_end_identify_sample_report(tmp_path):
         }
     )
     options = {"duration": 2.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
-    recording = diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    result = identify.identify(recording.trials, friction="viscous", substeps=2)
-    posterior = identify._posterior.sample_posterior(
-        result.chosen, steps=400, seed=0, say=lambda m: None
+    rec = tmp_path / "chirp.mcap"
+    diffsim.write_recording(
+        rec, diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
     )
     path = tmp_path / "model.json"
-    document = posterior_document(
-        identify.result_document(result), posterior, samples_file=samples_path(path)
-    )
-    path.write_text(json.dumps(document, allow_nan=False))
-    write_samples(samples_path(path), posterior)
+    base = ["identify", str(rec), "--friction", "viscous", "-o", str(path), "--mcmc", "--seed", "3"]
+    assert main(base + ["--steps", "150"]) == 0
+    checkpoint = tmp_path / "model.mcmc-checkpoint.npz"
+    with np.load(checkpoint) as f:
+        assert f["chain"].shape[0] == 150
+    # Continue the same chain to 400 steps.
+    assert main(base + ["--steps", "400", "--resume", "--force"]) == 0
+    assert "MCMC: the chain (400 steps) is shorter" in capsys.readouterr().err
+    document = json.loads(path.read_text())
+    assert document["mcmc"]["resumed_from_step"] == 150 and document["mcmc"]["steps"] == 400
     with np.load(tmp_path / "model.posterior.npz") as f:
         assert list(f["names"]) == ["inertia", "damping", "offset", "noise_std.chirp"]
-        assert f["samples"].shape[1] == 4
-    for name, value in truth.items():
+        samples = f["samples"]
+    assert samples.shape == (document["mcmc"]["samples"], 4)
+    for i, (name, value) in enumerate(truth.items()):
         p = document["parameters"][name]["posterior"]
+        assert p["mean"] == pytest.approx(float(samples[:, i].mean()))
         assert p["q05"] < p["q50"] < p["q95"]
         assert abs(p["mean"] - value) < 5 * p["std"] + 0.02 * value
+        # The posterior agrees with the least-squares (Gauss-Newton) standard deviation.
+        assert p["std"] == pytest.approx(document["parameters"][name]["std"], rel=0.5)
+    assert set(document["mcmc"]["autocorrelation_time"]) == {
+        "inertia",
+        "damping",
+        "offset",
+        "noise_std.chirp",
+    }
     out = tmp_path / "report.html"
     assert main(["report", str(path), "-o", str(out)]) == 0
     html = out.read_text()
-    # overlay, Bode, corner, trace, predictive band
-    assert len(_images(html)) == 5
+    assert len(_images(html)) == 5  # overlay, Bode, corner, trace plots, predictive band
     assert "posterior mean" in html
