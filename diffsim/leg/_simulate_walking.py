@@ -3,10 +3,13 @@
 
 The hip is prescribed: the pelvis moves forward at the walking speed (plus the recorded
 surge) and the thigh follows the reference hip angle, both through a feed-forward plus stiff
-PD force on heavily armatured DOFs (`diffsim.leg._model`). The pelvis height is free: the
-body's 75 kg ride on it, held up by the ground through this leg and, in its place, by a
-"contralateral leg" force W - F_ref(phase) (the body weight less what this leg carries in the
-reference) plus a soft spring-damper to the reference pelvis height.
+PD force on heavily armatured DOFs (`diffsim.leg._model`). The hip's clock (its gait phase)
+is locked to the controller (`hip_phase_rate`): it runs at the nominal rate through early
+and mid-stance, waits if push-off has not begun, and from push-off on follows the
+controller's time-based phase, so the swing trajectories and the hip agree. The pelvis height
+is free: the body's 75 kg ride on it, held up by the ground through this leg and, in place
+of the other leg, by a force W - F_ref(phase) (body weight less what this leg carries in the
+reference) plus a soft spring-damper to a pelvis height fitted to this leg.
 
 The diffsim joint models act at the knee and the ankle:
 - reflected and extra inertia (`Joint.total_inertia`) -> MJCF armature;
@@ -17,13 +20,15 @@ The diffsim joint models act at the knee and the ankle:
 - offset, cogging and hard stops (`Joint`) -> applied torques; the drive's torque limit by
   `Joint.saturate`; `Joint.gravity` must stay 0 (MuJoCo adds the links' gravity).
 
-Gradients: everything is differentiable, but contact and the controller's state switches are
-events: a parameter that moves the instant of heel strike or of a state change moves a
-discontinuity, and the gradient sees only the smooth part. MJX's soft contact (solref 5 ms)
-keeps the forces continuous in the state, so gradients with respect to joint parameters and
-gains are reliable over a stride whose events keep their order (checked against finite
-differences in the tests); across many strides or near a threshold, use short horizons
-(multiple shooting) or finite differences.
+Gradients: everything is differentiable (forward and reverse mode; the constraint solver
+runs one warm-started Newton iteration per step, which keeps MJX free of `while_loop`s), and
+the derivatives are exact for the piecewise-smooth simulation. But contact and the
+controller's state switches are events: a parameter that moves the instant of a contact
+change or a state switch moves a discontinuity the derivative does not see. Soft contact
+(solref 10 ms) keeps forces continuous in the state, yet heel/toe contact chatters in
+stance, so the loss is smooth only between kinks (about 0.1 N m/rad apart in a stance
+stiffness over 0.15 s): use derivatives for local steps, short horizons (multiple shooting)
+over long trials, and finite differences or sampling where a step crosses events.
 """
 
 from __future__ import annotations
@@ -379,11 +384,6 @@ def trial_loss(gains, joints, reference, trial: WalkingTrial) -> Float[Array, ""
     out = simulate_leg(joints, walking_controller(gains, reference), trial)
     error = out.qpos[:, [KNEE, ANKLE]] - out.reference
     return jnp.sqrt(jnp.mean(error * error))
-
-
-def stance_mask(grf, threshold: float = 20.0):
-    """Foot on the ground: vertical GRF above `threshold` [N]."""
-    return grf > threshold
 
 
 def simulate_walking(
