@@ -266,7 +266,7 @@ def run_chain(
     target = max_steps if auto else int(steps)
     converged = False
     old_tau = None
-    with _Progress(progress, target, done) as bar:
+    with _Progress(progress, None if auto else target, done) as bar:
         try:
             while sampler.iteration < target:
                 block = min(_AUTO_BLOCK if auto else target, target - sampler.iteration)
@@ -328,7 +328,7 @@ def _moves(name: str):
 class _Progress:
     """A rich progress bar with the running acceptance fraction and tau (or nothing)."""
 
-    def __init__(self, enabled: bool, total: int, done: int):
+    def __init__(self, enabled: bool, total: int | None, done: int):
         self.enabled = enabled
         self.total, self.done = total, done
         self._last_tau = math.nan

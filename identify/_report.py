@@ -23,6 +23,7 @@ from . import _figures as F
 from ._selection import CORRELATION_LIMIT
 
 _CORNER_MAX = 8
+_SIGNED = ("offset", "gravity_angle")
 
 
 def _g(value, digits: int = 4) -> str:
@@ -53,7 +54,8 @@ def identifiability(document: Mapping[str, Any]) -> dict[str, str]:
                 if j != i and rho is not None and abs(rho) > CORRELATION_LIMIT:
                     reasons.append(f"correlation {rho:+.2f} with {other}")
         spread = entry.get("posterior", {}).get("std", std)
-        if spread is None or (value and spread > 0.5 * abs(value)):
+        # A signed term (offset, gravity_angle) may well be zero: only magnitudes are judged.
+        if spread is None or (name not in _SIGNED and value and spread > 0.5 * abs(value)):
             reasons.append("std above half the value")
         out[name] = "no (" + "; ".join(reasons) + ")" if reasons else "yes"
     return out
