@@ -7,6 +7,7 @@ existing output is replaced only when the caller says `force`.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -16,14 +17,23 @@ from typing import IO, Any
 
 from ._errors import InputError
 
+# OS errors that mean "this output cannot be written here": said in one line, not a traceback.
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
+
 
 def check_writable(path: str | os.PathLike, *, force: bool) -> Path:
     """Refuse, before any work is done, to overwrite `path` unless `force`."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError("is a directory; give a file name", path=path)
     if path.exists() and not force:
         raise InputError("exists; pass --force to replace it", path=path)
     if not path.parent.exists():
         raise InputError(f"directory {path.parent} does not exist", path=path)
+    if not path.parent.is_dir():
+        raise InputError(f"{path.parent} is not a directory", path=path)
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise InputError(f"directory {path.parent} is not writable", path=path)
     return path
 
 
@@ -31,7 +41,10 @@ def check_writable(path: str | os.PathLike, *, force: bool) -> Path:
 def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False) -> Iterator[IO]:
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
     path = check_writable(path, force=force)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as e:  # a read-only file system, a full disk, a directory root cannot write
+        raise InputError(f"cannot write in {path.parent}: {e.strerror}", path=path) from None
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -42,9 +55,11 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.errno in _WRITE_ERRNOS:
+            raise InputError(f"cannot write: {e.strerror}", path=path) from None
         raise
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from ._errors import InputError
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial
-from ._units import ROLES, UNITS, role_unit, to_si
+from ._units import MAX_SAMPLE_RATE, ROLES, UNITS, role_unit, to_si
 
 _MAT_SUFFIXES = (".mat",)
 _DELIMITERS = (",", "\t", ";")  # else runs of whitespace
@@ -155,6 +155,8 @@ def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec
         raise InputError(f"unknown joint {joint!r} (known: {', '.join(JOINTS)})")
     if rate is not None and not (math.isfinite(rate) and rate > 0):
         raise InputError(f"the rate must be a positive number of Hz, got {rate}")
+    if rate is not None and rate > MAX_SAMPLE_RATE:
+        raise InputError(f"a rate of {rate:g} Hz is above {MAX_SAMPLE_RATE:g} Hz: a typo?")
     if skip_rows < 0:
         raise InputError(f"the rows to skip must be 0 or more, got {skip_rows}")
     specs = [parse_channel(c, joint=joint) for c in channels]
@@ -173,6 +175,8 @@ def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec
 
 
 def _open(path: Path, skip_rows: int):
+    if path.is_dir():
+        raise InputError("is a directory, not a log file", path=path)
     if not path.is_file():
         raise InputError("no such file", path=path)
     if path.suffix.lower() in _MAT_SUFFIXES:

@@ -238,6 +238,8 @@ def load_model(path: str | Path) -> Model:
         document = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError("no such file", path=path) from None
+    except OSError as e:  # a directory, no permission
+        raise InputError(f"cannot read: {e.strerror}", path=path) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"not valid JSON ({e})", path=path) from None
     return parse_model(document, path=path)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shlex
 from pathlib import Path
 
@@ -131,3 +132,246 @@ def test_the_corpus_is_what_its_script_writes():
     on_disk = {p.name for p in CORPUS.iterdir() if p.name not in ("make_corpus.py", "cases.json")}
     assert files == on_disk - {"__pycache__"}
     assert max((CORPUS / f).stat().st_size for f in files) < 20_000
+
+
+# -- inputs that are not files ------------------------------------------------------------------
+
+# Every argument that names an input file; {path} is the bad path.
+INPUT_ARGUMENTS = [
+    "import {path} -o {out}.mcap --kind step --channel time=0 --channel position=1",
+    "inspect {path}",
+    "export {path} -o {out}.csv",
+    "simulate --model {path} --trial step -o {out}.mcap",
+    "simulate --model {model} --replay {path} -o {out}.mcap",
+    "identify {path} --friction viscous -o {out}.json",
+    "identify {recording} --validate {path} --friction viscous -o {out}.json",
+    "passivity {path}",
+    "tune {path} --task impedance -o {out}.json",
+    "tune {model} --task track --reference {path} -o {out}.json",
+    "tune {model} --task impedance --posterior {path} -o {out}.json",
+    "report {path} -o {out}.html",
+    "report {model} --gains {path} -o {out}.html",
+]
+
+
+def _format(command: str, good, out_dir: Path, **paths) -> str:
+    return command.format(
+        out=out_dir / "result", model=good["model"], recording=good["recording"], **paths
+    )
+
+
+@pytest.mark.parametrize(
+    "command", INPUT_ARGUMENTS, ids=[f"{i}-{c.split()[0]}" for i, c in enumerate(INPUT_ARGUMENTS)]
+)
+@pytest.mark.parametrize(("what", "fragment"), [("missing", "no such file"), ("dir", "directory")])
+def test_a_missing_path_or_a_directory_is_refused(command, what, fragment, good, tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    path = tmp_path / ("nothing.here" if what == "missing" else "a_directory")
+    if what == "dir":
+        path.mkdir()
+    err = assert_refused(
+        _format(command, good, out_dir, path=path), capsys, out_dir, name=str(path)
+    )
+    assert fragment in err.lower()
+
+
+# Every command that writes a file; {o} is the output path.
+OUTPUT_COMMANDS = [
+    "import {log} -o {o} --kind step --channel time=t --channel position=q",
+    "export {recording} -o {o}",
+    "simulate --model {model} --trial step --duration 0.05 -o {o}",
+    "identify {recording} --friction viscous -o {o}",
+    "passivity {model} -o {o}",
+    "tune {model} --task impedance --maxiter 1 -o {o}",
+    "report {model} -o {o}",
+]
+
+
+@pytest.fixture
+def log(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_text("t,q\n0,0\n0.001,0.1\n0.002,0.2\n")
+    return path
+
+
+@pytest.mark.parametrize("command", OUTPUT_COMMANDS, ids=lambda c: c.split()[0])
+@pytest.mark.parametrize(
+    ("where", "fragment"),
+    [
+        ("missing_dir/out.x", "directory {parent} does not exist"),
+        ("log.csv/out.x", "{parent} is not a directory"),
+        ("a_directory", "is a directory; give a file name"),
+    ],
+)
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(
+    command, where, fragment, good, log, tmp_path, capsys
+):
+    (tmp_path / "a_directory").mkdir()
+    out = tmp_path / where
+    digest = _digest(log)
+    full = _format(command, good, tmp_path, o=out, log=log) + " --force"
+    assert_refused(full, capsys, tmp_path, fragment.format(parent=out.parent), name=str(out))
+    assert _digest(log) == digest and not list((tmp_path / "a_directory").iterdir())
+
+
+QUICK_WRITERS = [c for c in OUTPUT_COMMANDS if c.split()[0] in ("import", "export", "report")]
+
+
+@pytest.mark.parametrize("command", QUICK_WRITERS, ids=lambda c: c.split()[0])
+def test_a_directory_that_refuses_the_file_is_one_line(
+    command, good, log, tmp_path, capsys, monkeypatch
+):
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    out = tmp_path / "out.x"
+    full = _format(command, good, tmp_path, o=out, log=log)
+    assert_refused(full, capsys, tmp_path, "Permission denied", name=str(out))
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() == 0, reason="root writes in read-only dirs"
+)
+def test_a_read_only_directory_is_refused_before_any_work(good, tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        command = f"export {good['recording']} -o {locked / 'out.csv'}"
+        assert_refused(command, capsys, locked, f"directory {locked} is not writable")
+    finally:
+        locked.chmod(0o700)
+
+
+# -- absurd numbers -----------------------------------------------------------------------------
+
+RATE_COMMANDS = [
+    "import {log} -o {out}.mcap --kind step --channel position=q --rate {rate}",
+    "simulate --model {model} --trial step --duration 0.05 -o {out}.mcap --rate {rate}",
+    "passivity {model} --rate {rate}",
+    "tune {model} --task impedance --maxiter 1 -o {out}.json --rate {rate}",
+]
+
+
+@pytest.mark.parametrize("command", RATE_COMMANDS, ids=lambda c: c.split()[0])
+@pytest.mark.parametrize("rate", ["0", "-1000", "1e12", "nan", "inf"])
+def test_absurd_rates_are_refused(command, rate, good, log, tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    full = _format(command, good, out_dir, log=log, rate=rate)
+    err = assert_refused(full, capsys, out_dir)
+    assert "rate" in err and (rate in err or str(float(rate)) in err or "1e+12" in err)
+
+
+SIMULATE = "simulate --model {model} --trial {trial} -o {out}.mcap "
+OPTIONS = [
+    (SIMULATE + "--duration 0", "--duration 0.0 must be a finite number > 0"),
+    (SIMULATE + "--duration -2", "--duration -2.0 must be"),
+    (SIMULATE + "--duration nan", "--duration nan"),
+    (SIMULATE + "--duration 0.0005", "fewer than 2"),
+    (SIMULATE + "--duration 1e9", "more than 1e+08 samples"),
+    (SIMULATE + "--substeps 0", "--substeps 0 must be 1 or more"),
+    (SIMULATE + "--noise -0.1", "--noise -0.1 must be a finite number >= 0"),
+    (SIMULATE + "--counts 0", "--counts 0 must be > 0"),
+    (SIMULATE + "--amplitude inf", "--amplitude inf is not finite"),
+    (SIMULATE + "--f0 -1", "--f0 -1.0"),
+    (SIMULATE + "--frequency 0", "--frequency 0.0"),
+    (SIMULATE + "--initial-position nan", "--initial-position nan is not finite"),
+    ("simulate --model {model} --replay {nopos} -o {out}.mcap", "trial 'a' has no position"),
+    ("passivity {model} --kp nan", "--kp nan is not finite"),
+    ("passivity {model} --quantisation -1", "--quantisation -1.0 must be"),
+    ("passivity {model} --delay -0.001", "--delay -0.001"),
+    ("tune {model} --task impedance -o {out}.json --margin -1", "--margin -1.0 must be"),
+    ("tune {model} --task impedance -o {out}.json --torque-limit 0", "--torque-limit 0.0"),
+    ("tune {model} --task track -o {out}.json --velocity-limit nan", "--velocity-limit nan"),
+    ("tune {model} --task track -o {out}.json --duration nan", "--duration"),
+    (
+        "tune {model} --task track -o {out}.json --reference {nopos}",
+        "no 'reference' or 'position'",
+    ),  # fmt: skip
+    (
+        "tune {model} --task track -o {out}.json --reference {recording} --trial x",
+        "no trial named 'x'",
+    ),  # fmt: skip
+    ("identify {nopos} --friction viscous -o {out}.json", "no 'position' channel"),
+    (
+        "identify {recording} --friction viscous -o {out}.json --fix intertia=1",
+        "unknown parameter 'intertia'",
+    ),  # fmt: skip
+    (
+        "identify {recording} --friction viscous -o {out}.json --fix inertia",
+        "--fix 'inertia' is not NAME=VALUE",
+    ),  # fmt: skip
+    ("identify {recording} --friction viscous -o {out}.json --fix inertia=nan", "not finite"),
+    (
+        "identify {recording} --friction viscous -o {out}.json --bounds inertia=3:1",
+        "LO must be below HI",
+    ),  # fmt: skip
+    (
+        "identify {recording} --friction viscous -o {out}.json --bounds inertia=3",
+        "--bounds 'inertia=3' is not NAME=LO:HI",
+    ),  # fmt: skip
+    (
+        "identify {recording} --friction viscous -o {out}.json --bounds bogus=1:2",
+        "unknown parameter 'bogus'",
+    ),  # fmt: skip
+    (
+        "identify {recording} --friction viscous -o {out}.json --fix inertia=1 --bounds inertia=0.5:2",
+        "both fixed and bounded",
+    ),  # fmt: skip
+    (
+        "identify {recording} --friction viscous -o {out}.json --trial zz",
+        "--trial 'zz': no such trial",
+    ),  # fmt: skip
+]
+# Accepted today; identify/_parameters.py and identify/_data.py belong to the identify work.
+IDENTIFY_GAPS = [
+    ("identify {recording} --friction viscous -o {out}.json --fix inertia=-1", "inertia"),
+    (
+        "identify {recording} --friction stribeck -o {out}.json --fix stribeck_velocity=0",
+        "stribeck_velocity",
+    ),  # fmt: skip
+    ("identify {recording} --friction viscous -o {out}.json --bounds inertia=-2:-1", "inertia"),
+    (
+        "identify {recording} --friction viscous -o {out}.json --fix inertia=1 --fix inertia=2",
+        "inertia",
+    ),  # fmt: skip
+    (
+        "identify {nopos} --friction viscous -o {out}.json",
+        "{nopos}",
+    ),  # names the trial, not the file
+]
+
+
+@pytest.fixture(scope="module")
+def nopos(tmp_path_factory):
+    path = tmp_path_factory.mktemp("nopos") / "torque_only.mcap"
+    time = np.arange(50) / 1000.0
+    write_recording(path, Recording((Trial("a", "step", "rotary", time, {"torque": Channel(0 * time, "N m")}),)))  # fmt: skip
+    return path
+
+
+def _option_runs():
+    for command, fragment in OPTIONS:
+        yield pytest.param(
+            command, fragment, id=" ".join(command.split()[:1] + command.split()[-2:])
+        )
+    for command, fragment in IDENTIFY_GAPS:
+        # slow: each runs a whole fit (seconds) before it can fail
+        marks = [pytest.mark.xfail(reason="identify accepts it", strict=False), pytest.mark.slow]
+        yield pytest.param(
+            command, fragment, marks=marks, id="gap " + " ".join(command.split()[-2:])
+        )
+
+
+@pytest.mark.parametrize(("command", "fragment"), list(_option_runs()))
+def test_bad_options_are_refused(command, fragment, good, nopos, tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    paths = {"trial": "step", "nopos": nopos}
+    full = _format(command, good, out_dir, **paths)
+    assert_refused(full, capsys, out_dir, fragment.format(**paths))

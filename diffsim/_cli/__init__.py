@@ -45,11 +45,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from .._errors import InputError
+    from .._errors import InputError, SimulationError
 
     try:
         return int(args._run(args) or 0)
-    except InputError as e:
+    except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         print(f"diffsim {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

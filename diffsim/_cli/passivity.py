@@ -71,13 +71,20 @@ def run(args: argparse.Namespace) -> int:
     from .._model import load_model
 
     model = load_model(args.model)
-    rate = args.rate or model.sample_rate
-    if rate is None or not rate > 0 or not math.isfinite(rate):
-        raise InputError(f"--rate must be a positive number of Hz (got {rate})", path=args.model)
+    from .._units import MAX_SAMPLE_RATE
+
+    rate = model.sample_rate if args.rate is None else args.rate
+    if rate is None or not 0 < rate <= MAX_SAMPLE_RATE:
+        raise InputError(
+            f"--rate must be a number of Hz > 0 and at most {MAX_SAMPLE_RATE:g} (got {rate})",
+            path=args.model,
+        )
     for name in ("kp", "kd", "delay", "human_damping", "quantisation"):
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
             raise InputError(f"--{name.replace('_', '-')} {value} is not finite")
+    if args.quantisation is not None and not args.quantisation > 0:
+        raise InputError(f"--quantisation {args.quantisation} must be an encoder step > 0")
     if args.output:
         check_writable(args.output, force=args.force)
     kp, kd = _gains(args, model)

@@ -24,6 +24,8 @@ def _read_json(path, what: str) -> dict:
         document = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise InputError("no such file", path=path) from None
+    except OSError as e:  # a directory, no permission
+        raise InputError(f"cannot read: {e.strerror}", path=path) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"not valid JSON ({e})", path=path) from None
     if not isinstance(document, dict):

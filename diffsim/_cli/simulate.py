@@ -36,6 +36,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--strides", type=int, default=1, help="walking strides")
 
 
+MAX_SAMPLES = 10**8  # ticks of one synthetic trial: beyond it the trajectory will not fit
+
+
+def _check_options(args) -> None:
+    """Refuse non-finite, non-positive or absurd numbers before any work (InputError)."""
+    import math
+
+    from .._errors import InputError
+    from .._units import MAX_SAMPLE_RATE
+
+    def bad(name, value, why):
+        raise InputError(f"--{name.replace('_', '-')} {value} {why}")
+
+    for name in ("amplitude", "bias", "initial_position", "initial_velocity", "speed"):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            bad(name, value, "is not finite")
+    for name in ("duration", "frequency", "speed"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            bad(name, value, "must be a finite number > 0")
+    for name in ("f0", "f1", "noise"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            bad(name, value, "must be a finite number >= 0")
+    if args.rate is not None and not (
+        math.isfinite(args.rate) and 0 < args.rate <= MAX_SAMPLE_RATE
+    ):
+        bad("rate", args.rate, f"must be a number of Hz > 0 and at most {MAX_SAMPLE_RATE:g}")
+    if args.duration is not None and not 2 <= args.duration * (args.rate or 1000.0) <= MAX_SAMPLES:
+        bad("duration", args.duration, f"gives fewer than 2 or more than {MAX_SAMPLES:g} samples")
+    for name in ("substeps", "strides"):
+        if getattr(args, name) < 1:
+            bad(name, getattr(args, name), "must be 1 or more")
+
+
 def _options(args) -> dict:
     keys = (
         "duration",
@@ -82,12 +118,20 @@ def run(args: argparse.Namespace) -> int:
     from .._mcap import read_recording, write_recording
 
     check_writable(args.output, force=args.force)
+    _check_options(args)
     if args.replay:
+        from .._errors import InputError
         from .._synthetic import replay_recording
 
-        recording = replay_recording(
-            _model(args), read_recording(args.replay), substeps=args.substeps
-        )
+        recorded = read_recording(args.replay)
+        for trial in recorded.trials:
+            if "position" not in trial.channels:
+                raise InputError(
+                    f"trial {trial.name!r} has no position channel to replay "
+                    f"(channels: {', '.join(trial.channels)})",
+                    path=args.replay,
+                )
+        recording = replay_recording(_model(args), recorded, substeps=args.substeps)
         for trial in recording.trials:
             print(
                 f"{trial.name}: relative position error {100 * trial.metadata['relative_error']:.4g} %"

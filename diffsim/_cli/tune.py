@@ -56,15 +56,30 @@ def run(args: argparse.Namespace) -> int:
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
-    rate = args.rate or model.sample_rate
-    if rate is None or not rate > 0 or not math.isfinite(rate):
-        raise InputError(f"--rate must be a positive number of Hz (got {rate})", path=args.model)
+    from .._units import MAX_SAMPLE_RATE
+
+    rate = model.sample_rate if args.rate is None else args.rate
+    if rate is None or not 0 < rate <= MAX_SAMPLE_RATE:
+        raise InputError(
+            f"--rate must be a number of Hz > 0 and at most {MAX_SAMPLE_RATE:g} (got {rate})",
+            path=args.model,
+        )
     for name in ("margin", "target_stiffness", "target_damping", "amplitude"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value >= 0):
             raise InputError(f"--{name.replace('_', '-')} {value} must be a finite number >= 0")
-    if args.duration <= 0 or args.maxiter < 1 or args.substeps < 1:
+    if (
+        not (math.isfinite(args.duration) and args.duration > 0)
+        or args.maxiter < 1
+        or args.substeps < 1
+    ):
         raise InputError("--duration, --maxiter and --substeps must be positive")
+    if args.duration * rate < 2:
+        raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
+    for name in ("torque_limit", "velocity_limit"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise InputError(f"--{name.replace('_', '-')} {value} must be > 0")
 
     import tune
     from tune._posterior import load_posterior
