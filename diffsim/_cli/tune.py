@@ -103,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         human_damping=args.human_damping,
         maxiter=args.maxiter,
     )
+    _check_finite(result, joint)
     document = tune.gains_document(
         result,
         extra={
@@ -117,6 +118,23 @@ def run(args: argparse.Namespace) -> int:
     write_json(args.output, document, force=args.force)
     _print(result, args.output)
     return 0
+
+
+def _check_finite(result, joint) -> None:
+    """A simulation that diverged while tuning leaves NaN gains: say so, write nothing."""
+    import math
+
+    from .._errors import SimulationError
+    from .._model import joint_parameters
+
+    values = {**result.gains, "objective": result.performance.get("objective", math.nan)}
+    bad = [f"{n}={v:g}" for n, v in values.items() if not math.isfinite(v)]
+    if bad:
+        params = ", ".join(f"{n}={v:g}" for n, v in joint_parameters(joint).items())
+        raise SimulationError(
+            f"tuning diverged ({', '.join(bad)}) with {params}; try more --substeps or a "
+            "smaller --amplitude"
+        )
 
 
 def _structure(args, model):
