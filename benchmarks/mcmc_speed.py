@@ -15,7 +15,7 @@ of a Coulomb-friction joint with gravity, identified from synthetic data):
 Effective sample size: walkers (steps - burn-in) / tau (emcee's estimator) for emcee, numpyro's
 for NUTS; the minimum over the physical parameters and noise scales. Prints a markdown table.
 
-    python benchmarks/mcmc_speed.py [--steps 1000] [--numpy-steps 2] [--nuts-samples 500]
+    python benchmarks/mcmc_speed.py [--steps 1000] [--numpy-steps 2] [--nuts-samples 200]
 """
 
 from __future__ import annotations
@@ -267,30 +267,43 @@ def run_numpy(start, numpy_log_prob, steps: int):
     return sampler.get_chain(), (time.perf_counter() - started) / steps
 
 
+def forward_gradient(f):
+    """f with its gradient by forward mode (one JVP per coordinate, batched): for a dozen
+    parameters through a long scan this is cheaper than reverse mode (2 to 3x here)."""
+
+    @jax.custom_vjp
+    def g(theta):
+        return f(theta)
+
+    def both(theta):
+        basis = jnp.eye(theta.size, dtype=theta.dtype)
+        values, slopes = jax.vmap(lambda v: jax.jvp(f, (theta,), (v,)))(basis)
+        return values[0], slopes
+
+    g.defvjp(both, lambda slopes, cotangent: (cotangent * slopes,))
+    return g
+
+
 def run_nuts(start, warmup: int, samples: int):
     try:
         import numpyro
         from numpyro.infer import MCMC, NUTS
     except ImportError:
         return None
-    posterior = start.posterior
-
-    def potential(theta):
-        return -posterior(theta)
-
-    # Started as emcee is: at the optimum, with the Gauss-Newton covariance as the mass matrix.
-    from identify._log_posterior import laplace
-
-    mass = jnp.asarray(laplace(posterior, start.theta))
-    kernel = NUTS(potential_fn=potential, dense_mass=True, inverse_mass_matrix=mass)
+    log_posterior = forward_gradient(start.posterior)
+    kernel = NUTS(potential_fn=lambda theta: -log_posterior(theta), max_tree_depth=8)
     mcmc = MCMC(kernel, num_warmup=warmup, num_samples=samples, progress_bar=False)
     started = time.perf_counter()
-    mcmc.run(jax.random.key(0), init_params=jnp.asarray(start.theta))
+    mcmc.run(
+        jax.random.key(0),
+        init_params=jnp.asarray(start.theta),
+        extra_fields=("num_steps", "diverging"),
+    )
     wall = time.perf_counter() - started
     draws = np.asarray(mcmc.get_samples())[None]
     ess = numpyro.diagnostics.effective_sample_size(draws)
-    steps = int(np.sum(np.asarray(mcmc.get_extra_fields()["num_steps"])))
-    return ess, wall, steps
+    extra = mcmc.get_extra_fields()
+    return ess, wall, int(np.sum(extra["num_steps"])), int(np.sum(extra["diverging"]))
 
 
 def command_to_report(rec: diffsim.Recording, steps: int, directory: Path) -> float | str:
@@ -341,8 +354,8 @@ def main() -> None:
     parser.add_argument("--noise", type=float, default=1e-3, help="position noise [rad]")
     parser.add_argument("--steps", type=int, default=1000, help="emcee steps (JAX)")
     parser.add_argument("--numpy-steps", type=int, default=2, help="emcee steps (numpy loop)")
-    parser.add_argument("--nuts-warmup", type=int, default=300)
-    parser.add_argument("--nuts-samples", type=int, default=500)
+    parser.add_argument("--nuts-warmup", type=int, default=200)
+    parser.add_argument("--nuts-samples", type=int, default=200)
     parser.add_argument("--report-steps", type=int, default=1000, help="steps of the CLI run")
     parser.add_argument("--skip-report", action="store_true")
     args = parser.parse_args()
@@ -403,11 +416,11 @@ def main() -> None:
         print(f"{row[0]}: {row[3]:.1f} s, min ESS {row[6]:.0f}, {row[7]:.3g} per s", flush=True)
     nuts = run_nuts(start, args.nuts_warmup, args.nuts_samples)
     if nuts is not None:
-        nuts_ess, nuts_wall, leapfrogs = nuts
+        nuts_ess, nuts_wall, leapfrogs, divergent = nuts
         nuts_min = float(np.min(nuts_ess[physical]))
         rows.append(
             (
-                "NUTS (numpyro, dense mass), same JAX log-posterior",
+                "NUTS (numpyro), same JAX log-posterior",
                 "1 chain",
                 args.nuts_warmup + args.nuts_samples,
                 nuts_wall,
@@ -439,7 +452,9 @@ def main() -> None:
     else:
         print(
             f"- NUTS: {args.nuts_warmup} warm-up + {args.nuts_samples} draws, "
-            f"{leapfrogs} leapfrog steps in the draws; wall includes compilation and warm-up"
+            f"{leapfrogs} leapfrog steps and {divergent} divergent transitions in the draws "
+            "(max tree depth 8, diagonal mass, forward-mode gradient); wall includes "
+            "compilation and warm-up"
         )
     if not args.skip_report:
         with tempfile.TemporaryDirectory() as directory:
