@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.signal
 
 from diffsim import InputError, Trial
 
@@ -113,13 +114,28 @@ def check_joint(trials: Sequence[TrialData]) -> str:
     return kinds.pop()
 
 
-def initial_state(position: np.ndarray, sample_period: float, n: int = 25) -> tuple[float, float]:
-    """Position [rad or m] and velocity at the first sample from a quadratic fitted to the first
-    `n` samples: robust to encoder steps, unlike a first difference."""
-    n = min(n, len(position))
-    t = np.arange(n) * sample_period
-    c = np.polyfit(t, position[:n], 2)
-    return float(c[2]), float(c[1])
+def local_states(
+    position: np.ndarray, sample_period: float, half_width: float = 0.02
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position [rad or m] and velocity at every sample from a cubic fitted by least squares to
+    the samples within `half_width` [s] either side (Savitzky-Golay; at the ends, the first or
+    last window's cubic): robust to encoder steps, unlike a difference, and unbiased at a
+    swing's extremum, unlike a low-pass filter's lag. Where shooting segments start."""
+    half = max(3, round(half_width / sample_period))
+    window = min(2 * half + 1, len(position) - (1 - len(position) % 2))
+    order = min(3, window - 1)
+    q = scipy.signal.savgol_filter(position, window, order, mode="interp")
+    dq = scipy.signal.savgol_filter(
+        position, window, order, deriv=1, delta=sample_period, mode="interp"
+    )
+    return q, dq
+
+
+def initial_state(position: np.ndarray, sample_period: float) -> tuple[float, float]:
+    """Position [rad or m] and velocity at the first sample (`local_states`)."""
+    n = min(len(position), 4 * max(3, round(0.02 / sample_period)) + 1)
+    q, dq = local_states(position[:n], sample_period)
+    return float(q[0]), float(dq[0])
 
 
 def noise_scale(position: np.ndarray, sample_period: float) -> float:

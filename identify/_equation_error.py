@@ -79,34 +79,44 @@ def _decimate(x: np.ndarray, factor: int) -> np.ndarray:
     return scipy.signal.decimate(x, factor, ftype="iir", zero_phase=True, axis=0)
 
 
-def _friction_columns(model: str, dq: np.ndarray, stribeck_velocity: float) -> dict:
-    s = np.sign(dq)
+def _friction_columns(model: str, dq: np.ndarray, stribeck_velocity) -> dict:
+    """Friction regressors [time, grid] for each Stribeck velocity of `stribeck_velocity`."""
+    s = np.sign(dq)[:, None]
     if model == "viscous":
         return {}
     if model == "coulomb":
         return {"coulomb": s}
-    e = np.exp(-np.square(dq / stribeck_velocity))
+    e = np.exp(-np.square(dq[:, None] / np.atleast_1d(stribeck_velocity)[None, :]))
     return {"coulomb": s * (1 - e), "static": s * e}
 
 
-def _trial_rows(trial: TrialData, model: str, stribeck_velocity, cutoff, names, fixed):
+def _trial_rows(trial: TrialData, model: str, grid, cutoff, names, fixed, min_speed):
+    """Decimated rows of one trial for every Stribeck velocity of `grid`: X [rows, grid,
+    names] and y [rows, grid]. The filtering and decimation run once for the whole grid."""
     q, dq, ddq = filtered_states(trial.position, trial.sample_period, cutoff)
+    keep = slice(_BORDER, len(q) - _BORDER)
+    q, dq, ddq = q[keep], dq[keep], ddq[keep]
+    g = len(grid)
     columns = {"inertia": ddq, "damping": dq, "offset": np.ones_like(q)}
-    columns.update(_friction_columns(model, dq, stribeck_velocity))
-    gravity = trial.gravity
     zero = np.zeros_like(q)
-    columns["gravity_cos"] = np.sin(q) if gravity else zero
-    columns["gravity_sin"] = -np.cos(q) if gravity else zero
-    y = np.zeros_like(q) if trial.torque is None else trial.torque.copy()
+    columns["gravity_cos"] = np.sin(q) if trial.gravity else zero
+    columns["gravity_sin"] = -np.cos(q) if trial.gravity else zero
+    columns = {n: np.broadcast_to(c[:, None], (len(q), g)) for n, c in columns.items()}
+    columns.update(_friction_columns(model, dq, grid))
+    columns = {n: np.broadcast_to(c, (len(q), g)) for n, c in columns.items()}
+    y = np.zeros_like(q) if trial.torque is None else trial.torque[keep].copy()
+    y = np.broadcast_to(y[:, None], (len(q), g)).copy()
     for name, value in fixed.items():
         if name in columns:
             y = y - value * columns[name]
-    if gravity and "gravity" in fixed:
-        y = y - fixed["gravity"] * np.sin(q - fixed.get("gravity_angle", 0.0))
-    X = np.stack([columns[n] for n in names], axis=1)
-    keep = slice(_BORDER, len(q) - _BORDER)
+    if trial.gravity and "gravity" in fixed:
+        y = y - fixed["gravity"] * np.sin(q - fixed.get("gravity_angle", 0.0))[:, None]
+    X = np.stack([columns[n] for n in names], axis=2)
     factor = decimation_factor(trial.sample_period, cutoff)
-    return _decimate(X[keep], factor), _decimate(y[keep], factor)
+    X, y, speed = _decimate(X, factor), _decimate(y, factor), _decimate(dq, factor)
+    # A joint that sticks has friction equal to the load, not F sign(dq): drop those rows.
+    moving = np.abs(speed) > min_speed if min_speed else np.ones(len(speed), bool)
+    return X[moving], y[moving]
 
 
 def _linear_names(model: str, free: Sequence[str]) -> list[str]:
@@ -118,13 +128,27 @@ def _linear_names(model: str, free: Sequence[str]) -> list[str]:
     return names
 
 
-def _solve(trials, model, stribeck_velocity, cutoff, names, fixed):
-    blocks = [_trial_rows(t, model, stribeck_velocity, cutoff, names, fixed) for t in trials]
+def _solve(trials, model, grid, cutoff, names, fixed, min_speed):
+    """Least squares at each grid point; the fit of least residual sum of squares."""
+    blocks = [_trial_rows(t, model, grid, cutoff, names, fixed, min_speed) for t in trials]
     X = np.concatenate([b[0] for b in blocks])
     y = np.concatenate([b[1] for b in blocks])
-    theta, *_ = np.linalg.lstsq(X, y, rcond=None)
-    error = y - X @ theta
-    return theta, error, X, y
+    fits = []
+    for k in range(len(grid)):
+        theta, *_ = np.linalg.lstsq(X[:, k], y[:, k], rcond=None)
+        error = y[:, k] - X[:, k] @ theta
+        fits.append((float(error @ error), k, theta, error))
+    _, k, theta, error = min(fits, key=lambda f: f[0])
+    return theta, error, X[:, k], y[:, k], grid[k]
+
+
+def speed_noise(noise: float, sample_period: float, cutoff: float) -> float:
+    """Standard deviation [rad/s or m/s] of `filtered_states`' velocity for white position
+    noise of std `noise`: the norm of the filter-and-difference impulse response."""
+    impulse = np.zeros(4001)
+    impulse[2000] = 1.0
+    _, dq, _ = filtered_states(impulse, sample_period, cutoff)
+    return noise * float(np.linalg.norm(dq))
 
 
 def equation_error(
@@ -134,6 +158,7 @@ def equation_error(
     free: Sequence[str],
     fixed: Mapping[str, float] | None = None,
     cutoff: float | None = None,
+    min_speed: float | None = None,
 ) -> EquationErrorResult:
     """Fit the inverse model to the trials (IDIM-LS).
 
@@ -143,6 +168,8 @@ def equation_error(
         free: the parameters to fit (DESIGN.md names); `stribeck_velocity` by grid search.
         fixed: values of parameters held fixed (their columns move to the torque side).
         cutoff: Butterworth cutoff [Hz]; `default_cutoff` of the first trial if None.
+        min_speed: drop rows whose filtered speed is below this [rad/s or m/s] (where the
+            joint may stick); none dropped by default (the EMPS method).
 
     Returns:
         The estimates, with the free parameters not in the linear model (LuGre bristles) absent.
@@ -151,25 +178,24 @@ def equation_error(
     cutoff = default_cutoff(trials[0].sample_period) if cutoff is None else cutoff
     model = "stribeck" if friction == "lugre" else friction
     names = _linear_names(model, free)
+    vs = None
     if model == "stribeck":
         if "stribeck_velocity" in fixed:
-            grid = [fixed["stribeck_velocity"]]
+            grid = np.array([fixed["stribeck_velocity"]])
         else:
             speed = max(
                 np.percentile(np.abs(np.gradient(t.position)), 90) / t.sample_period for t in trials
             )
             grid = np.geomspace(1e-3, 1.0, 31) * speed
-        fits = [(_solve(trials, model, v, cutoff, names, fixed), v) for v in grid]
-        (theta, error, X, y), vs = min(fits, key=lambda f: float(np.sum(f[0][1] ** 2)))
+        theta, error, X, y, vs = _solve(trials, model, grid, cutoff, names, fixed, min_speed)
     else:
-        theta, error, X, y = _solve(trials, model, 1.0, cutoff, names, fixed)
-        vs = None
+        theta, error, X, y, _ = _solve(trials, model, np.ones(1), cutoff, names, fixed, min_speed)
     inverse = np.linalg.pinv(X.T @ X)
     sigma = float(np.std(error))
     std_theta = sigma * np.sqrt(np.abs(np.diag(inverse)))
     values = dict(zip(names, theta.tolist(), strict=True))
     std = dict(zip(names, std_theta.tolist(), strict=True))
-    if vs is not None and "stribeck_velocity" in free:
+    if vs is not None and "stribeck_velocity" in free and "stribeck_velocity" not in fixed:
         values["stribeck_velocity"] = float(vs)
         std["stribeck_velocity"] = math.nan
     if "gravity_cos" in values:

@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -32,8 +33,8 @@ from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
 from . import _metrics, _selection
-from ._data import TrialData, check_joint, initial_state, noise_scale, trial_data
-from ._equation_error import default_cutoff, equation_error, filtered_states
+from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
+from ._equation_error import default_cutoff, equation_error, speed_noise
 from ._frequency_response import fit_first_order, frequency_response
 from ._log_posterior import FitProblem
 from ._output_error import (
@@ -41,8 +42,7 @@ from ._output_error import (
     OutputErrorFit,
     TrialProblem,
     fit_output_error,
-    joint_of,
-    simulate_problem,
+    predict,
     split,
     trial_problem,
 )
@@ -51,6 +51,7 @@ from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 Z95 = 1.959963984540054
+_FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,10 +127,10 @@ def identify(
     validate: Sequence[Trial] = (),
     progress: Callable[[str], None] | None = None,
     substeps: int = 10,
-    segment_duration: float = 5.0,
+    segment_duration: float = 0.5,
     cutoff: float | None = None,
-    max_steps: int = 100,
-    tolerance: float = 1e-4,
+    max_steps: int = 200,
+    tolerance: float = 1e-2,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -141,10 +142,12 @@ def identify(
         validate: trials scored with the identified model, not fitted.
         progress: called with a short description as each stage starts.
         substeps: plant substeps per controller tick in the simulations.
-        segment_duration: multiple-shooting segment length [s] for open-loop trials.
+        segment_duration: multiple-shooting segment length [s] for open-loop trials (short
+            segments keep stick-slip from trapping the fit in a far local minimum).
         cutoff: low-pass cutoff [Hz] of the equation-error filter (default 100 Hz).
         max_steps: Levenberg-Marquardt iteration limit.
-        tolerance: relative and absolute tolerance of the Levenberg-Marquardt step and cost.
+        tolerance: Levenberg-Marquardt stops when a step moves every parameter by less than
+            this many of its standard deviations (or lowers the cost by < 1e-6 of it).
 
     Returns:
         The chosen model, every fitted model, metrics and warnings.
@@ -232,9 +235,18 @@ def _shared_controller(data: Sequence[TrialData]) -> dict | None:
 def _start_values(model, names, data, fixed, cutoff) -> dict[str, float]:
     """Equation-error estimates, made physical where least squares strays."""
     free = [n for n in names if n not in fixed]
-    ee = equation_error(data, friction=model, free=free, fixed=fixed, cutoff=cutoff)
+    # Rows where the joint may stick (filtered speed within 3 sigma of its noise) tell
+    # nothing of F sign(dq) and drag the friction estimates: leave them out of the start.
+    slow = max(
+        3 * speed_noise(noise_scale(t.position, t.sample_period), t.sample_period,
+                        cutoff or default_cutoff(t.sample_period))
+        for t in data
+    )  # fmt: skip
+    ee = equation_error(data, friction=model, free=free, fixed=fixed, cutoff=cutoff, min_speed=slow)
     start = {n: v for n, v in ee.values.items() if n in names}
-    speed = max(float(np.percentile(np.abs(np.gradient(t.position)), 90)) / t.sample_period for t in data)
+    speed = max(
+        float(np.percentile(np.abs(np.gradient(t.position)), 90)) / t.sample_period for t in data
+    )
     start.setdefault("inertia", 1.0)
     start["inertia"] = start["inertia"] if start["inertia"] > 0 else 1.0
     scale = max(abs(start.get("damping", 0.0)) * speed, 1e-3 * start["inertia"] * speed)
@@ -263,20 +275,25 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
     problems = []
     first_gravity = next((t.name for t in data if t.gravity), None)
     for t in data:
-        cutoff = options.cutoff or default_cutoff(t.sample_period)
-        q, dq, _ = filtered_states(t.position, t.sample_period, cutoff)
-        segments = max(1, round((len(t) - 1) * t.sample_period / options.segment_duration))
+        q, dq = local_states(t.position, t.sample_period)
+        # One segment length for every trial of a rate: their segments then run in one batch.
+        ticks = max(1, round(options.segment_duration / t.sample_period))
         problems.append(
             trial_problem(
                 t,
                 noise=noise_scale(t.position, t.sample_period),
                 states=(q, dq),
-                initial=initial_state(t.position, t.sample_period),
-                segment_ticks=math.ceil((len(t) - 1) / segments),
+                initial=(float(q[0]), float(dq[0])),
+                segment_ticks=ticks,
                 position_offset=offsets and t.gravity and t.name != first_gravity,
             )
         )
     return problems
+
+
+def _layout(model, joint, data, options, problems) -> Layout:
+    gravity = any(t.gravity for t in data)
+    return Layout(model, joint, options.substeps, tuple(p.nuisance_size for p in problems), gravity)
 
 
 def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
@@ -291,14 +308,14 @@ def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
     start = _start_values(model, names, data, fixed, options.cutoff)
     param = parameterise(names, start, fix=fix, bounds=bounds, always_fixed=always)
     problems = _problems(data, joint, options)
-    layout = Layout(model, joint, options.substeps, tuple(p.nuisance_size for p in problems))
+    layout = _layout(model, joint, data, options, problems)
     x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
     fit = fit_output_error(
         x0,
         param,
         tuple(problems),
         layout,
-        rtol=options.tolerance,
+        rtol=_FTOL,
         atol=options.tolerance,
         max_steps=options.max_steps,
     )
@@ -307,9 +324,8 @@ def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
 
 def _covariance(fit: OutputErrorFit, param: Parameterisation, dof: int):
     """sigma^2 (J^T J)^-1 of the unconstrained vector, and its physical block."""
-    jac = fit.jacobian
-    sigma2 = float(fit.residuals @ fit.residuals) / max(dof, 1)
-    fisher = jac.T @ jac
+    sigma2 = 2 * fit.cost / max(dof, 1)
+    fisher = fit.hessian
     cov_x = sigma2 * np.linalg.pinv(fisher)
     k = len(param.free)
     d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
@@ -319,9 +335,8 @@ def _covariance(fit: OutputErrorFit, param: Parameterisation, dof: int):
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
-    k = len(param.free)
-    shared, parts = split(jnp.asarray(fit.x), param, layout)
-    values = {n: float(v) for n, v in param.physical(shared).items()}
+    shared, parts = split(fit.x, param, layout)
+    values = param.values(shared)
     n_data = sum(len(t) for t in data)
     n_total = int(fit.x.size)
     cov, fisher = _covariance(fit, param, n_data - n_total)
@@ -329,10 +344,13 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     denominator = np.where(std_free > 0, std_free, 1.0)
     correlation = cov / np.outer(denominator, denominator)
     std = {n: 0.0 for n in values}
-    std.update(dict(zip(param.free, std_free.tolist())))
-    joint = joint_of(param.physical(shared), layout)
+    std.update(dict(zip(param.free, std_free.tolist(), strict=True)))
+    fine = predict(
+        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
+    )
     trials = [
-        _trial_report(t, p, joint, z, layout.substeps) for t, p, z in zip(data, problems, parts)
+        _trial_report(t, p, np.asarray(b.position), f, z)
+        for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
     ]
     rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
     for r in trials:
@@ -362,13 +380,15 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         optimiser={"method": "levenberg_marquardt", "status": fit.message,
                    "success": fit.success, "iterations": fit.steps},
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
-    )
+    )  # fmt: skip
 
 
-def _trial_report(t: TrialData, problem: TrialProblem, joint, z, substeps) -> dict:
-    trajectory, nuisance = simulate_problem(joint, z, problem, substeps)
-    predicted = _unsegment(np.asarray(trajectory.position), len(t))
-    predicted = predicted + float(nuisance["position_offset"])
+def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict:
+    """Metrics, trace and substep check of one trial from its simulated segments (at the fit's
+    substeps and at twice as many)."""
+    nuisance = jax.tree.map(np.asarray, problem).nuisance(np.asarray(z))  # numpy, no dispatch
+    offset = float(nuisance["position_offset"])
+    predicted = _unsegment(segments, len(t)) + offset
     noise = float(problem.noise)
     report = {
         "name": t.name,
@@ -378,19 +398,19 @@ def _trial_report(t: TrialData, problem: TrialProblem, joint, z, substeps) -> di
         "gravity": t.gravity,
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
-        "position_offset": float(nuisance["position_offset"]),
+        "position_offset": offset,
         "metrics": _metrics.fit_metrics(t.position, predicted, noise),
         "_errors": (t.position - predicted) / noise,
         "trace": fit_trace(t.position, predicted, t.sample_period),
     }
-    fine, _ = simulate_problem(joint, z, problem, 2 * substeps)
-    change = _unsegment(np.asarray(fine.position), len(t)) - predicted
+    change = _unsegment(fine, len(t)) + offset - predicted
     report["substep_sensitivity"] = float(np.sqrt(np.mean(change**2))) / noise
     return report
 
 
 def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
     """[segments, ticks + 1] overlapping rows back to [time]."""
+    rows = np.asarray(rows)
     flat = np.concatenate([rows[:, :-1].ravel(), rows[-1, -1:]])
     return flat[:n]
 
@@ -400,12 +420,16 @@ def _validate(chosen: ModelFit, t: TrialData, joint: str, options: _Options) -> 
     names = tuple(chosen.values)
     param = parameterise(names, chosen.values, always_fixed=chosen.values)
     problems = _problems([t], joint, options, offsets=False)
-    layout = Layout(chosen.friction, joint, options.substeps, (problems[0].nuisance_size,))
-    fit = fit_output_error(np.zeros(layout.sizes[0]), param, tuple(problems), layout)
-    shared, parts = split(jnp.asarray(fit.x), param, layout)
-    report = _trial_report(
-        t, problems[0], joint_of(param.physical(shared), layout), parts[0], options.substeps
+    layout = _layout(chosen.friction, joint, [t], options, problems)
+    fit = fit_output_error(
+        np.zeros(layout.sizes[0]), param, tuple(problems), layout, rtol=_FTOL,
+        atol=options.tolerance, max_steps=options.max_steps,
+    )  # fmt: skip
+    _, parts = split(fit.x, param, layout)
+    fine = predict(
+        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
     )
+    report = _trial_report(t, problems[0], np.asarray(fit.blocks[0].position), fine[0], parts[0])
     report.pop("_errors")
     return report
 

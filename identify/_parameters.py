@@ -28,7 +28,6 @@ import math
 from collections.abc import Mapping
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -65,14 +64,14 @@ def _kind_and_scale(name: str, start: float, bounds) -> tuple[str, float, float]
     return "linear", 1.0 if name == "gravity_angle" else magnitude, start
 
 
-def _forward(kind: str, x, scale, center, low, high):
+def _forward(kind: str, x, scale, center, low, high, xp=jnp):
     if kind == "log":
-        return scale * jnp.exp(jnp.clip(x, -40.0, 40.0))
+        return scale * xp.exp(xp.clip(x, -40.0, 40.0))
     if kind == "softplus":
-        return scale * jax.nn.softplus(x) / _LOG2
+        return scale * xp.logaddexp(x, 0.0) / _LOG2
     if kind == "linear":
         return center + scale * x
-    return low + (high - low) * jax.nn.sigmoid(x)
+    return low + (high - low) * 0.5 * (1.0 + xp.tanh(0.5 * x))
 
 
 def _inverse(kind: str, p: float, scale, center, low, high) -> float:
@@ -112,6 +111,16 @@ class Parameterisation(eqx.Module):
         values.update({n: self.fixed_values[i] for i, n in enumerate(self.fixed)})
         return values
 
+    def values(self, x) -> dict[str, float]:
+        """`physical` in numpy floats (no JAX dispatch: for summaries after a fit)."""
+        out = {}
+        a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
+        for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True)):
+            out[n] = float(_forward(k, np.float64(x[i]), *(float(v[i]) for v in a), xp=np))
+        fixed = np.asarray(self.fixed_values)
+        out.update({n: float(fixed[i]) for i, n in enumerate(self.fixed)})
+        return out
+
     def internal(self, values: Mapping[str, float]) -> np.ndarray:
         """The unconstrained vector of physical `values` [free]."""
         a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
@@ -124,13 +133,25 @@ class Parameterisation(eqx.Module):
 
     def jacobian(self, x) -> np.ndarray:
         """dp/dx of the free parameters, the diagonal of the transform's Jacobian [free]."""
-        x = jnp.asarray(x)
-        tangent = jax.jvp(
-            lambda x: jnp.stack(list(self.physical(x).values())[: len(self.free)]),
-            (x,),
-            (jnp.ones_like(x),),
-        )[1]
-        return np.asarray(tangent)
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(len(self.free))
+        a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
+        for i, kind in enumerate(self.kinds):
+            scale, _, low, high = (float(v[i]) for v in a)
+            out[i] = _slope(kind, float(x[i]), scale, low, high)
+        return out
+
+
+def _slope(kind: str, x: float, scale: float, low: float, high: float) -> float:
+    """d_forward/dx of one transform (numpy: no JAX dispatch for a handful of scalars)."""
+    sigmoid = 0.5 * (1.0 + math.tanh(0.5 * x))
+    if kind == "log":
+        return scale * math.exp(x) if abs(x) < 40.0 else 0.0
+    if kind == "softplus":
+        return scale * sigmoid / _LOG2
+    if kind == "linear":
+        return scale
+    return (high - low) * sigmoid * (1.0 - sigmoid)
 
 
 def parameterise(

@@ -3,6 +3,8 @@
 The 20-seed Stribeck sweep, EMPS and the real free swing are `slow` (minutes on two cores).
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 import diffsim as ds
 from identify import _identify as I
 from identify import _output_error as O
+from identify import _shooting as S
 from identify import identify, trial_data
 from identify._parameters import parameterise
 
@@ -51,40 +54,65 @@ def test_transforms_round_trip_respect_bounds_and_have_the_right_derivative():
         assert param.jacobian(x)[i] == pytest.approx((up - down) / (2 * h), rel=1e-6)
 
 
-def test_block_jacobian_equals_plain_forward_mode():
+def _two_trial_problem(substeps=4):
     joint = ds.Joint(**TRUTH, friction="stribeck")
     chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=2.0, f1=5.0), 0)
-    swing = _trial(
-        "swing",
-        "free_swing",
-        ds.replace(joint, gravity=2.0),
-        ds.free_swing(duration=1.0, initial_position=1.0),
-        1,
-        torque=False,
-    )
-    data = [trial_data(chirp), trial_data(swing)]
-    options = I._Options(substeps=4, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-4)
+    swings = [
+        _trial(
+            f"swing{i}",
+            "free_swing",
+            ds.replace(joint, gravity=2.0),
+            ds.free_swing(duration=1.0, initial_position=q0),
+            1 + i,
+            torque=False,
+        )
+        for i, q0 in enumerate((1.0, 0.5))
+    ]
+    data = [trial_data(chirp)] + [trial_data(s) for s in swings]
+    options = I._Options(substeps, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-2)
     names = I.physical_names("stribeck", joint="rotary", torque=True, gravity=True)
     start = I._start_values("stribeck", names, data, {}, None)
     param = parameterise(names, start)
     problems = tuple(I._problems(data, "rotary", options))
-    assert problems[0].segments == 4
-    layout = O.Layout("stribeck", "rotary", 4, tuple(p.nuisance_size for p in problems))
+    layout = I._layout("stribeck", "rotary", data, options, problems)
+    return param, problems, layout, start
+
+
+def test_block_normal_equations_equal_those_of_the_dense_forward_jacobian():
+    param, problems, layout, start = _two_trial_problem()
+    assert [p.segments for p in problems] == [4, 2, 2]
+    assert [p.position_offset for p in problems] == [False, False, True]
+    groups = S.groups(problems)
+    assert len(groups) == 1 and groups[0].has_gravity  # one batch: one scan, one compile
     x = jnp.asarray(np.concatenate([param.internal(start), 0.01 * np.ones(sum(layout.sizes))]))
+    blocks = S.linearise(x, param, problems, groups, layout)
+    cost, g, h = S.normal_equations(blocks, x.size)
+    r = O.residuals(x, param, problems, layout)
+    jac = jax.jacfwd(O.residuals)(x, param, problems, layout)
+    assert float(cost) == pytest.approx(0.5 * float(r @ r), rel=1e-12)
+    np.testing.assert_allclose(g, jac.T @ r, rtol=1e-8, atol=1e-9 * np.abs(jac.T @ r).max())
+    np.testing.assert_allclose(h, jac.T @ jac, rtol=1e-8, atol=1e-9 * np.abs(jac.T @ jac).max())
+    # The dense rows rebuilt from the blocks are J's rows (in the blocks' order).
+    dense = np.concatenate([S.dense_rows(b, x.size)[0].reshape(-1, x.size) for b in blocks])
+    np.testing.assert_allclose(dense.T @ dense, jac.T @ jac, rtol=1e-8, atol=1e-9 * np.abs(h).max())
 
-    def plain(x):
-        shared, parts = O.split(x, param, layout)
-        joint = O.joint_of(param.physical(shared), layout)
-        return jnp.concatenate(
-            [O.trial_residuals(joint, z, p, 4) for z, p in zip(parts, problems, strict=True)]
-        )
 
-    structured = jax.jacfwd(O.residuals)(x, param, problems, layout)
-    reference = jax.jacfwd(plain)(x)
-    np.testing.assert_allclose(
-        structured, reference, rtol=1e-7, atol=1e-7 * np.abs(reference).max()
-    )
-    np.testing.assert_allclose(O.residuals(x, param, problems, layout), plain(x), rtol=1e-12)
+def test_equal_fits_reuse_one_compiled_solve_and_report_every_iteration():
+    param, problems, layout, start = _two_trial_problem()
+    x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
+    seen = []
+    before = O.TRACES["solve"]
+    with O.listening(lambda step, cost, damping: seen.append((step, cost))):
+        first = O.fit_output_error(x0, param, problems, layout, max_steps=8)
+    # Other data and start of the same shapes: no new trace.
+    moved = [dataclasses.replace(p, measured=p.measured + 1e-4) for p in problems]
+    O.fit_output_error(x0 + 0.01, param, tuple(moved), layout, max_steps=8)
+    assert O.TRACES["solve"] - before == 1
+    steps = [s for s, _ in seen]
+    assert steps == list(range(first.steps + 1))  # step 0 evaluates the start
+    costs = [c for _, c in seen]
+    assert all(b <= a for a, b in zip(costs, costs[1:]))  # accepted costs never rise
+    assert costs[-1] == pytest.approx(first.cost)
 
 
 def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():

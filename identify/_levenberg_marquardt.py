@@ -1,0 +1,140 @@
+"""Levenberg-Marquardt on the normal equations, as one `lax.while_loop`.
+
+The output-error residuals have a block structure (each shooting segment depends on the shared
+parameters and its own start), so their Gauss-Newton matrix H = J^T J and gradient g = J^T r
+are assembled from small blocks far more cheaply than from a dense J (`_output_error`). This
+solver therefore takes `linearise(x) -> (cost, g, H, aux)`, cost = r^T r / 2, and never sees J.
+
+Each iteration solves (H + lambda D^2) dx = -g, with D^2 the running maximum of diag(H)
+(Moré's scaling: invariant to the units of x), evaluates the trial point, and accepts it when
+the actual decrease is a fair fraction of the one the quadratic model predicted; lambda follows
+Nielsen's rule (Madsen, Nielsen and Tingleff, "Methods for non-linear least squares problems",
+2004, section 3.2). The trial point's linearisation is kept when accepted, so an accepted step
+costs one `linearise`, and so does a rejected one.
+
+It stops when an accepted step moved every coordinate by less than `xtol` of its conditional
+standard deviation sqrt(2 cost / m / H_ii) (m residuals): with residuals in noise units that
+is a statistical tolerance, not a units-dependent one; or when the step's relative decrease
+of the cost is below `ftol`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+_ACCEPT = 1e-4  # least ratio of actual to predicted decrease for a step to be taken
+_LAMBDA0 = 1e-3  # first damping, relative to the scaling D^2
+
+
+class LMResult(eqx.Module):
+    """Where the solver stopped: x, cost r^T r / 2, g, H and the kept `aux` there."""
+
+    x: Float[Array, " n"]
+    cost: Float[Array, ""]
+    gradient: Float[Array, " n"]
+    hessian: Float[Array, "n n"]
+    aux: PyTree
+    steps: Int[Array, ""]
+    accepted: Int[Array, ""]
+    converged: Bool[Array, ""]
+
+
+class _State(eqx.Module):
+    x: Float[Array, " n"]
+    cost: Float[Array, ""]
+    g: Float[Array, " n"]
+    h: Float[Array, "n n"]
+    aux: PyTree
+    scale: Float[Array, " n"]
+    damping: Float[Array, ""]
+    nu: Float[Array, ""]
+    steps: Int[Array, ""]
+    accepted: Int[Array, ""]
+    converged: Bool[Array, ""]
+
+
+def levenberg_marquardt(
+    linearise: Callable,
+    x0: Float[Array, " n"],
+    *,
+    residuals: int,
+    max_steps: int,
+    xtol: float,
+    ftol: float,
+    progress: Callable | None = None,
+) -> LMResult:
+    """Minimise r(x)^T r(x) / 2 from `x0`, given `linearise(x) -> (cost, g, H, aux)`.
+
+    Args:
+        linearise: the cost, J^T r, J^T J and anything to keep (`aux`) at x; a non-finite
+            cost marks a point where the model diverged (the step is rejected).
+        x0: the start [n].
+        residuals: how many residuals r has (for the conditional standard deviations).
+        max_steps: most iterations (accepted or not).
+        xtol: stop when every |dx_i| < xtol sqrt(2 cost / residuals / H_ii).
+        ftol: or when an accepted step lowered the cost by less than ftol of it.
+        progress: `progress(step, cost, damping)` called from the loop (a host callback).
+
+    Call it inside `jit`: it is one `lax.while_loop`, whose first iteration evaluates x0
+    (so `linearise` is compiled once, not once more outside the loop).
+    """
+    n = x0.shape[0]
+    aux = jax.tree.map(jnp.zeros_like, jax.eval_shape(linearise, x0)[3])
+    zero = jnp.zeros((), x0.dtype)
+    state = _State(
+        x0, jnp.asarray(jnp.inf, x0.dtype), jnp.zeros(n), jnp.eye(n), aux, jnp.ones(n),
+        zero + _LAMBDA0, zero + 2.0, jnp.asarray(0), jnp.asarray(0), jnp.asarray(False),
+    )  # fmt: skip
+
+    def step(s: _State) -> _State:
+        first = s.steps == 0
+        dx = jnp.where(first, 0.0, -jnp.linalg.solve(s.h + s.damping * jnp.diag(s.scale), s.g))
+        predicted = -(s.g @ dx + 0.5 * dx @ (s.h @ dx))
+        cost, g, h, aux = linearise(s.x + dx)
+        actual = s.cost - cost
+        rho = actual / jnp.maximum(predicted, 1e-300)
+        take = first | (jnp.isfinite(cost) & (rho > _ACCEPT) & (predicted > 0))
+        sigma2 = 2 * s.cost / residuals
+        small = jnp.all(jnp.abs(dx) * jnp.sqrt(jnp.maximum(s.h.diagonal(), 0.0) / sigma2) < xtol)
+        flat = actual <= ftol * s.cost
+        damping = jnp.where(
+            first,
+            s.damping,
+            jnp.where(
+                take, s.damping * jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3), s.damping * s.nu
+            ),
+        )
+        if progress is not None:
+            jax.debug.callback(progress, s.steps, jnp.where(take, cost, s.cost), damping)
+        pick = lambda new, old: jax.tree.map(lambda a, b: jnp.where(take, a, b), new, old)
+        # Moré's scaling: the largest diag(H) seen, floored so an inert column gets no leap.
+        top = jnp.maximum(s.scale, jnp.diag(h))
+        top = jnp.maximum(top, 1e-12 * jnp.max(top))
+        return _State(
+            pick(s.x + dx, s.x),
+            pick(cost, s.cost),
+            pick(g, s.g),
+            pick(h, s.h),
+            pick(aux, s.aux),
+            jnp.where(
+                first,
+                jnp.maximum(jnp.diag(h), 1e-12 * jnp.max(jnp.diag(h))),
+                jnp.where(take, top, s.scale),
+            ),
+            damping,
+            jnp.where(take, 2.0, 2 * s.nu),
+            s.steps + 1,
+            s.accepted + jnp.where(take & ~first, 1, 0),
+            ~first & ((take & (small | flat)) | (~take & small & (predicted <= ftol * s.cost))),
+        )
+
+    def running(s: _State):
+        return (s.steps <= max_steps) & ~s.converged & (s.damping < 1e16)
+
+    s = jax.lax.while_loop(running, step, state)
+    return LMResult(s.x, s.cost, s.g, s.h, s.aux, s.steps - 1, s.accepted, s.converged)
