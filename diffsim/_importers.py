@@ -14,7 +14,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import pickle
 import re
+import signal
+import subprocess
+import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -361,17 +365,8 @@ class _MatSource:
     """A MATLAB file (v4 to v7.2, as `scipy.io.loadmat` reads): each variable a vector."""
 
     def __init__(self, path: Path):
-        import scipy.io
-
         self.path = path
-        try:
-            self.variables = {
-                k: v for k, v in scipy.io.loadmat(path).items() if not k.startswith("__")
-            }
-        # scipy raises ValueError, TypeError, NotImplementedError (v7.3), MatReadError, ... for
-        # a file that is not a MAT file it can read; to the user they are all "cannot read".
-        except Exception as e:  # noqa: BLE001
-            raise InputError(f"not a MAT file scipy can read: {e}", path=path) from None
+        self.variables = _load_mat(path)
         if not self.variables:
             raise InputError("no variables in the MAT file", path=path)
 
@@ -427,6 +422,43 @@ class _MatSource:
 
     def extra_metadata(self) -> dict[str, Any]:
         return {"constants": self.constants()}
+
+
+# scipy raises ValueError, TypeError, NotImplementedError (v7.3), MatReadError, ... for a file
+# that is not a MAT file it can read; to the user they are all "cannot read".
+_LOADMAT = """
+import pickle, sys
+import scipy.io
+try:
+    variables = scipy.io.loadmat(sys.argv[1])
+except Exception as e:
+    sys.stderr.write("\\n" + (str(e) or type(e).__name__).replace("\\n", " "))
+    sys.exit(1)
+out = {k: v for k, v in variables.items() if not k.startswith("__")}
+sys.stdout.buffer.write(pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL))
+"""
+
+
+def _load_mat(path: Path) -> dict[str, Any]:
+    """The variables of a MAT file, read by `scipy.io.loadmat` in a child process.
+
+    scipy's MAT v5 reader is C code that some corrupt headers crash (a segmentation fault on a
+    flipped type or complex flag, found by tests/test_reader_properties.py); in a child the
+    crash is an `InputError`, not the end of diffsim. Costs a few tenths of a second.
+    """
+    child = subprocess.run(
+        [sys.executable, "-c", _LOADMAT, str(path)], capture_output=True, check=False
+    )
+    if child.returncode < 0:
+        name = signal.Signals(-child.returncode).name
+        raise InputError(
+            f"not a MAT file scipy can read: its reader crashed ({name}): a corrupt file?",
+            path=path,
+        )
+    if child.returncode != 0:
+        lines = child.stderr.decode(errors="replace").strip().splitlines() or ["no reason"]
+        raise InputError(f"not a MAT file scipy can read: {lines[-1]}", path=path)
+    return pickle.loads(child.stdout)  # our own child's pickle of scipy's arrays
 
 
 def _finite_scale(value: float, text: str, role: str, path: Path) -> float:

@@ -268,6 +268,8 @@ def test_absurd_rates_are_refused(command, rate, good, log, tmp_path, capsys):
 
 
 SIMULATE = "simulate --model {model} --trial {trial} -o {out}.mcap "
+TUNE = "tune {model} -o {out}.json --task "
+FIT = "identify {recording} --friction viscous -o {out}.json "
 OPTIONS = [
     (SIMULATE + "--duration 0", "--duration 0.0 must be a finite number > 0"),
     (SIMULATE + "--duration -2", "--duration -2.0 must be"),
@@ -285,65 +287,43 @@ OPTIONS = [
     ("passivity {model} --kp nan", "--kp nan is not finite"),
     ("passivity {model} --quantisation -1", "--quantisation -1.0 must be"),
     ("passivity {model} --delay -0.001", "--delay -0.001"),
-    ("tune {model} --task impedance -o {out}.json --margin -1", "--margin -1.0 must be"),
-    ("tune {model} --task impedance -o {out}.json --torque-limit 0", "--torque-limit 0.0"),
-    ("tune {model} --task track -o {out}.json --velocity-limit nan", "--velocity-limit nan"),
-    ("tune {model} --task track -o {out}.json --duration nan", "--duration"),
-    (
-        "tune {model} --task track -o {out}.json --reference {nopos}",
-        "no 'reference' or 'position'",
-    ),  # fmt: skip
-    (
-        "tune {model} --task track -o {out}.json --reference {recording} --trial x",
-        "no trial named 'x'",
-    ),  # fmt: skip
+    (TUNE + "impedance --margin -1", "--margin -1.0 must be"),
+    (TUNE + "impedance --torque-limit 0", "--torque-limit 0.0"),
+    (TUNE + "track --velocity-limit nan", "--velocity-limit nan"),
+    (TUNE + "track --duration nan", "--duration"),
+    (TUNE + "track --reference {nopos}", "no 'reference' or 'position'"),
+    (TUNE + "track --reference {recording} --trial x", "no trial named 'x'"),
     ("identify {nopos} --friction viscous -o {out}.json", "no 'position' channel"),
-    (
-        "identify {recording} --friction viscous -o {out}.json --fix intertia=1",
-        "unknown parameter 'intertia'",
-    ),  # fmt: skip
-    (
-        "identify {recording} --friction viscous -o {out}.json --fix inertia",
-        "--fix 'inertia' is not NAME=VALUE",
-    ),  # fmt: skip
-    ("identify {recording} --friction viscous -o {out}.json --fix inertia=nan", "not finite"),
-    (
-        "identify {recording} --friction viscous -o {out}.json --bounds inertia=3:1",
-        "LO must be below HI",
-    ),  # fmt: skip
-    (
-        "identify {recording} --friction viscous -o {out}.json --bounds inertia=3",
-        "--bounds 'inertia=3' is not NAME=LO:HI",
-    ),  # fmt: skip
-    (
-        "identify {recording} --friction viscous -o {out}.json --bounds bogus=1:2",
-        "unknown parameter 'bogus'",
-    ),  # fmt: skip
-    (
-        "identify {recording} --friction viscous -o {out}.json --fix inertia=1 --bounds inertia=0.5:2",
-        "both fixed and bounded",
-    ),  # fmt: skip
-    (
-        "identify {recording} --friction viscous -o {out}.json --trial zz",
-        "--trial 'zz': no such trial",
-    ),  # fmt: skip
+    (FIT + "--fix intertia=1", "unknown parameter 'intertia'"),
+    (FIT + "--fix inertia", "--fix 'inertia' is not NAME=VALUE"),
+    (FIT + "--fix inertia=nan", "not finite"),
+    (FIT + "--bounds inertia=3:1", "LO must be below HI"),
+    (FIT + "--bounds inertia=3", "--bounds 'inertia=3' is not NAME=LO:HI"),
+    (FIT + "--bounds bogus=1:2", "unknown parameter 'bogus'"),
+    (FIT + "--fix inertia=1 --bounds inertia=0.5:2", "both fixed and bounded"),
+    (FIT + "--trial zz", "--trial 'zz': no such trial"),
+    (FIT + "--mcmc --walkers 0", "--walkers 0 must be an even number"),
+    (FIT + "--mcmc --steps 0", "--steps 0 must be at least 1"),
+    (FIT + "--mcmc --steps abc", "--steps 'abc' is not a whole number"),
+    (FIT + "--mcmc --resume", "--resume: no checkpoint"),
+    (FIT + "--mcmc --priors {missing}", "{missing}: no such file"),
 ]
-# Accepted today; identify/_parameters.py and identify/_data.py belong to the identify work.
+# Accepted today (or a traceback); identify/ belongs to the identify work.
 IDENTIFY_GAPS = [
-    ("identify {recording} --friction viscous -o {out}.json --fix inertia=-1", "inertia"),
-    (
-        "identify {recording} --friction stribeck -o {out}.json --fix stribeck_velocity=0",
-        "stribeck_velocity",
-    ),  # fmt: skip
-    ("identify {recording} --friction viscous -o {out}.json --bounds inertia=-2:-1", "inertia"),
-    (
-        "identify {recording} --friction viscous -o {out}.json --fix inertia=1 --fix inertia=2",
-        "inertia",
-    ),  # fmt: skip
-    (
-        "identify {nopos} --friction viscous -o {out}.json",
-        "{nopos}",
-    ),  # names the trial, not the file
+    (FIT + "--fix inertia=-1", "inertia"),
+    (FIT.replace("viscous", "stribeck") + "--fix stribeck_velocity=0", "stribeck_velocity"),
+    (FIT + "--bounds inertia=-2:-1", "inertia"),
+    (FIT + "--fix inertia=1 --fix inertia=2", "inertia"),
+    ("identify {nopos} --friction viscous -o {out}.json", "{nopos}"),  # names only the trial
+    (FIT + "--mcmc --priors {dir}", "{dir}"),  # IsADirectoryError
+]
+# PRIORS.toml is checked against the sampled parameters, so after the least-squares fit.
+PRIORS = [
+    ("[inertia]\ndistribution = 'normal'\nmean = 0.01\nstd = -1\n", "the spread must be > 0"),
+    ("[inertia]\ndistribution = 'uniform'\nlow = 2.0\nhigh = 1.0\n", "low 2 must be below high 1"),
+    ("[intertia]\ndistribution = 'normal'\nmean = 0.01\nstd = 1\n", "is not a sampled parameter"),
+    ("[inertia]\ndistribution = 'normal'\nmean = nan\nstd = 1\n", "mean = nan is not a finite"),
+    ("inertia = [0.01\n", "not valid TOML"),
 ]
 
 
@@ -351,7 +331,8 @@ IDENTIFY_GAPS = [
 def nopos(tmp_path_factory):
     path = tmp_path_factory.mktemp("nopos") / "torque_only.mcap"
     time = np.arange(50) / 1000.0
-    write_recording(path, Recording((Trial("a", "step", "rotary", time, {"torque": Channel(0 * time, "N m")}),)))  # fmt: skip
+    torque_only = Trial("a", "step", "rotary", time, {"torque": Channel(0 * time, "N m")})
+    write_recording(path, Recording((torque_only,)))
     return path
 
 
@@ -372,6 +353,31 @@ def _option_runs():
 def test_bad_options_are_refused(command, fragment, good, nopos, tmp_path, capsys):
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    paths = {"trial": "step", "nopos": nopos}
+    paths = {"trial": "step", "nopos": nopos, "missing": tmp_path / "no.toml", "dir": tmp_path}
     full = _format(command, good, out_dir, **paths)
     assert_refused(full, capsys, out_dir, fragment.format(**paths))
+
+
+def test_the_gap_import_warns_of_is_the_one_inspect_lists(tmp_path, capsys):
+    out = tmp_path / "gap.mcap"
+    code, _, err, _ = run_cli(
+        f"import {CORPUS / 'gap.csv'} -o {out} --kind chirp --channel time=t --channel position=q",
+        capsys,
+        tmp_path,
+    )
+    assert code == 0 and "between line 18 (t = 0.16 s) and line 19" in err
+    code, printed, _, _ = run_cli(f"inspect {out} --json", capsys, tmp_path)
+    (trial,) = json.loads(printed)
+    assert trial["gaps"] == [{"time": 0.16, "length": pytest.approx(0.06)}]
+
+
+@pytest.mark.slow  # each fits first (seconds), then reads the priors
+@pytest.mark.parametrize(("text", "fragment"), PRIORS, ids=[f for _, f in PRIORS])
+def test_bad_priors_are_refused(text, fragment, good, tmp_path, capsys):
+    priors = tmp_path / "priors.toml"
+    priors.write_text(text)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    command = FIT.format(recording=good["recording"], out=out_dir / "m")
+    command += f"--mcmc --steps 10 --priors {priors}"
+    assert_refused(command, capsys, out_dir, fragment, name=str(priors))

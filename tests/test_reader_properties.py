@@ -7,7 +7,8 @@
   read with every CRC checked: an `InputError` naming the file on one line, or, only where the
   flips hit bytes no record reads, the very same recording. Never a traceback, never a
   silently different signal.
-- CSV and MAT (v5) logs carry no checksum, so a flipped digit is a different valid number;
+- CSV and MAT (v5) logs carry no checksum (and scipy's MAT reader segfaults on some corrupt
+  headers, which is why diffsim runs it in a child process), so a flipped digit is a different valid number;
   there the property is: an `InputError`, or a recording that is valid (finite, strictly
   increasing time, equal lengths) and itself round-trips. Never a traceback.
 """
@@ -32,6 +33,8 @@ from diffsim._mcap import read_recording, write_recording
 from diffsim._recording import Channel, Recording, Trial
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# Each MAT read runs scipy in a child process (a few tenths of a second): fewer examples.
+MAT_SETTINGS = settings(SETTINGS, max_examples=15)
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
@@ -107,7 +110,7 @@ def test_any_valid_csv_round_trips_exactly(data, delimiter, header, order):
         assert _write_read(recording, d) == recording
 
 
-@SETTINGS
+@MAT_SETTINGS
 @given(
     data=signals(),
     dtype=st.sampled_from([np.float64, np.float32, np.int16, np.int32, np.uint8]),
@@ -123,7 +126,7 @@ def test_any_valid_mat_file_round_trips_exactly(data, dtype, column, compress):
     else:
         info = np.finfo(dtype)
         position = np.clip(position, -info.max, info.max)
-        torque = np.clip(torque, -info.max, info.max)
+        torque = np.clip(torque, -info.max / 4, info.max / 4)  # times the gain 2.5: finite
     q, u = position.astype(dtype), torque.astype(dtype)
     shape = (-1, 1) if column else (1, -1)
     with tempfile.TemporaryDirectory() as d:
@@ -236,7 +239,7 @@ def test_a_corrupt_csv_is_refused_or_gives_a_valid_recording(data, corruption):
             assert _write_read(back, Path(d)) == back
 
 
-@SETTINGS
+@MAT_SETTINGS
 @given(data=signals(max_size=15), compress=st.booleans(), corruption=st.data())
 def test_a_corrupt_mat_file_is_refused_or_gives_a_valid_recording(data, compress, corruption):
     time, position, torque = data

@@ -128,6 +128,11 @@ def mat_cases() -> None:
     case("unknown_scale.mat", mat(t=TIME, q=POSITION), "log", "torque", "scale 'gtau' is neither a number nor a scalar variable", args=[*LOG, "--channel", "torque=q*gtau"])  # fmt: skip
     good = mat(t=TIME, q=POSITION)
     case("truncated.mat", good[: len(good) // 2], "log", "not a MAT file scipy can read", args=LOG)
+    # The complex flag of 't' set, with no imaginary part: scipy's C reader segfaults on it
+    # (scipy 1.17), which must end in a message, not a crash of diffsim.
+    flagged = bytearray(good)
+    flagged[128 + 8 + 8 + 1] |= 0x08  # header, miMATRIX tag, array-flags tag; the flags byte
+    case("complex_flag.mat", bytes(flagged), "log", "not a MAT file scipy can read", args=LOG)
     case("not_mat.mat", csv(good_rows()), "log", "not a MAT file scipy can read", args=LOG)
 
 
