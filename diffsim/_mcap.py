@@ -292,9 +292,11 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
     if channel is None:
         raise InputError(f"{where}: no channel on topic {topic!r}", path=path)
     _check_schema(schemas.get(channel.schema_id), channel, ["t", *roles], where, path)
-    if kind not in KINDS or joint not in JOINTS:
-        bad = f"kind {kind!r}" if kind not in KINDS else f"joint {joint!r}"
-        raise InputError(f"{where}: unknown {bad} (known: {KINDS} and {JOINTS})", path=path)
+    for what, value, known in (("kind", kind, KINDS), ("joint", joint, JOINTS)):
+        if value not in known:
+            raise InputError(
+                f"{where}: unknown {what} {value!r} (known: {', '.join(known)})", path=path
+            )
     rows = messages.get(channel.id, [])
     if len(rows) != samples:
         raise InputError(f"{where}: {len(rows)} messages, metadata says {samples}", path=path)
@@ -335,7 +337,11 @@ def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list
         try:
             sample = json.loads(row)
             values = [sample[key] for key in keys]
-        except (KeyError, TypeError, ValueError) as e:
+        except KeyError as e:
+            raise InputError(
+                f"{where}, sample {k}: no {e.args[0]!r} in the message", path=path
+            ) from None
+        except (TypeError, ValueError) as e:
             raise InputError(f"{where}, sample {k}: bad message: {_why(e)}", path=path) from None
         if not all(type(v) in (float, int) for v in values):  # bool is not a number here
             raise InputError(f"{where}, sample {k}: a value is not a number: {values}", path=path)
