@@ -5,7 +5,10 @@ The sampled vector is theta = [x, z, u]:
 - x [free]: the free physical parameters in the unconstrained coordinates of the least-squares
   fit (`identify._parameters`: log, softplus, linear or logistic transforms);
 - z [nuisance]: the per-trial nuisance terms of the output-error fit (segment start states,
-  sensor offsets), sampled jointly so the parameters' uncertainty includes theirs;
+  sensor offsets), sampled jointly so the parameters' uncertainty includes theirs; or, when
+  there are many (short multiple-shooting segments: 2 per segment), held at their
+  least-squares values (`held`): the posterior is then conditional on them, and z is not part
+  of theta;
 - u [channels]: the log of each channel's noise scale, sigma_c = noise_c exp(u_c), with noise_c
   the least-squares fit's estimate of the sensor noise (rad or m). A channel is the measured
   position of one trial.
@@ -93,7 +96,8 @@ class LogPosterior(eqx.Module):
     mask: Float[Array, " n"]
     noise: Float[Array, " channels"]
     prior: Prior  # of [free physical parameters..., sigma of each channel]
-    nuisance_size: int = eqx.field(static=True)
+    nuisance_size: int = eqx.field(static=True)  # sampled nuisance terms (0 when held)
+    held: Float[Array, " nuisance"] | None
     noise_family: str = eqx.field(static=True, default="gaussian")
     dof: float = eqx.field(static=True, default=5.0)
 
@@ -110,8 +114,10 @@ class LogPosterior(eqx.Module):
         return self.free_size + self.nuisance_size + self.channels
 
     def split(self, theta: Float[Array, " theta"]):
+        """(x, z, u); z is the held nuisance when it is not sampled."""
         k, m = self.free_size, self.nuisance_size
-        return theta[:k], theta[k : k + m], theta[k + m :]
+        z = self.held if self.held is not None else theta[k : k + m]
+        return theta[:k], z, theta[k + m :]
 
     def physical(self, theta: Float[Array, " theta"]) -> Float[Array, " sampled"]:
         """The free physical parameters then each channel's noise std, SI units."""
@@ -169,8 +175,10 @@ def log_posterior(
     prior: Prior,
     likelihood: Likelihood,
     nuisance_size: int,
+    held: np.ndarray | None = None,
 ) -> LogPosterior:
-    """Assemble the log-posterior of an output-error problem."""
+    """Assemble the log-posterior of an output-error problem; with `held` (the nuisance
+    values) the nuisance is not sampled."""
     channel, mask, noise = residuals.channels()
     return LogPosterior(
         param,
@@ -179,7 +187,8 @@ def log_posterior(
         jnp.asarray(mask),
         jnp.asarray(noise),
         prior,
-        nuisance_size,
+        0 if held is not None else nuisance_size,
+        None if held is None else jnp.asarray(held),
         likelihood.noise,
         likelihood.dof,
     )
@@ -192,8 +201,8 @@ def _scaled_jacobian(posterior: LogPosterior, theta):
     scale = jnp.exp(u)[posterior.channel]
 
     def scaled(xz):
-        values = posterior.param.physical(xz[:k])
-        data, gaps = posterior.residuals(values, xz[k:])
+        x, z, _ = posterior.split(jnp.concatenate([xz, u]))
+        data, gaps = posterior.residuals(posterior.param.physical(x), z)
         return jnp.concatenate([data * posterior.mask / scale, gaps])
 
     return jax.jacfwd(scaled)(theta[: k + m])

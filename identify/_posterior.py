@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from ._identify import ModelFit
 
 _TRACE_STEPS = 1000
+MAX_SAMPLED_NUISANCE = 16
 _NUISANCE = "nuisance:"
 
 
@@ -62,6 +63,7 @@ class Posterior:
     priors: dict[str, _priors.PriorSpec]
     likelihood: _priors.Likelihood
     predictive: dict[str, dict]
+    held_nuisance: int = 0  # nuisance terms held at least squares (not sampled)
 
     def summary(self) -> dict[str, dict[str, float]]:
         """name -> {mean, std, q05, q50, q95}."""
@@ -202,8 +204,14 @@ def prepare(
     priors: str | os.PathLike | None = None,
     walkers: int | None = None,
     seed: int = 0,
+    nuisance: str = "auto",
 ) -> Start:
-    """The log-posterior of an output-error problem and the walkers' start about its optimum."""
+    """The log-posterior of an output-error problem and the walkers' start about its optimum.
+
+    `nuisance`: "sample" the segment start states and offsets with the parameters, "hold" them
+    at the least-squares optimum, or "auto": sample them when there are at most
+    `MAX_SAMPLED_NUISANCE` (an ensemble sampler's autocorrelation time grows with the
+    dimension; short multiple-shooting segments bring two terms each)."""
     param, layout = problem.param, problem.layout
     residuals = OutputErrorResiduals(tuple(problem.problems), layout)
     k = len(param.free)
@@ -217,10 +225,19 @@ def prepare(
     values = {n: float(param.physical(jnp.asarray(x[:k]))[n]) for n in param.free}
     values.update({names[k + c]: float(noise[c] * rms[c]) for c in range(len(trial_names))})
     specs, likelihood = _priors_of(names, values, std or {}, param, priors)
+    m = sum(layout.sizes)
+    if nuisance not in ("auto", "sample", "hold"):
+        raise ValueError(f"nuisance {nuisance!r} is not 'auto', 'sample' or 'hold'")
+    sample = nuisance == "sample" or (nuisance == "auto" and m <= MAX_SAMPLED_NUISANCE)
     posterior = log_posterior(
-        param, residuals, _priors.prior([specs[n] for n in names]), likelihood, sum(layout.sizes)
+        param,
+        residuals,
+        _priors.prior([specs[n] for n in names]),
+        likelihood,
+        m,
+        held=None if sample else x[k:],
     )
-    theta = np.concatenate([x, u])
+    theta = np.concatenate([x if sample else x[:k], u])
     dims = theta.size
     walkers = walkers or 2 * max(16, dims + 1)
     if walkers < 2 * dims or walkers % 2:
@@ -228,7 +245,7 @@ def prepare(
     log_prob = batch_function(posterior, walkers // 2)
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
-    coordinates = _coordinate_names(names, problem.problems, trial_names)
+    coordinates = _coordinate_names(names, problem.problems if sample else (), trial_names)
     return Start(
         posterior, theta, initial, log_prob, names, tuple(coordinates), specs, likelihood, rng
     )
@@ -265,6 +282,7 @@ def _posterior_of(start: Start, chain: _mcmc.Chain, problem, trial_names, predic
         priors=start.priors,
         likelihood=start.likelihood,
         predictive=predictive,
+        held_nuisance=0 if start.posterior.held is None else int(start.posterior.held.size),
     )
 
 
@@ -278,7 +296,7 @@ def _coordinate_names(names, problems, trial_names) -> list[str]:
     """A name per sampled coordinate: parameters (as transformed), nuisance, log noise scales."""
     k = len(names) - len(trial_names)
     nuisance = []
-    for problem, trial in zip(problems, trial_names, strict=True):
+    for problem, trial in zip(problems, trial_names[: len(problems)], strict=True):
         for what in ("initial_position", "initial_velocity"):
             nuisance += [f"{_NUISANCE}{trial}.{what}[{s}]" for s in range(problem.segments)]
         if problem.position_offset:
@@ -298,6 +316,14 @@ def posterior_document(
             parameters[name]["posterior"] = stats
     document["parameters"] = parameters
     diagnostics = posterior.chain.diagnostics(posterior.coordinates)
+    held = posterior.held_nuisance
+    diagnostics["nuisance"] = "held at least squares" if held else "sampled"
+    if held:
+        diagnostics["warnings"].append(
+            f"the {held} nuisance terms (multiple-shooting segment start states, sensor "
+            "offsets) are held at their least-squares values: the intervals are conditional "
+            "on them, so somewhat narrow"
+        )
     # Report tau and ESS of the physical parameters and noise scales, not of the nuisance.
     physical = [i for i, c in enumerate(posterior.coordinates) if not c.startswith(_NUISANCE)]
     for key, values in (

@@ -351,3 +351,21 @@ def test_mcmc_options_are_checked_before_any_work(tmp_path):
     with pytest.raises(InputError, match="--force"):
         mcmc_request(out)
     assert mcmc_request(out, force=True).force
+
+
+def test_held_nuisance_is_the_full_posterior_at_the_optimum():
+    """Many short segments: the nuisance is held at least squares, and the log-posterior of
+    the rest equals the full one with the nuisance at those values."""
+    from identify._log_posterior import FitProblem
+    from identify._posterior import prepare
+
+    param, problem, layout, x, _ = pendulum_problem(0)
+    fit = FitProblem(param, (problem,), layout, x)
+    full = prepare(fit, trial_names=("swing",), walkers=16)
+    held = prepare(fit, trial_names=("swing",), walkers=16, nuisance="hold")
+    assert full.theta.size == 5 and held.theta.size == 3
+    assert not any(c.startswith("nuisance:") for c in held.coordinates)
+    thetas = held.initial[:4]
+    k = len(param.free)
+    complete = np.concatenate([thetas[:, :k], np.tile(x[k:], (4, 1)), thetas[:, k:]], axis=1)
+    np.testing.assert_allclose(held.log_prob(thetas), full.log_prob(complete), rtol=1e-12)
