@@ -28,6 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--validate", action="append", default=[], metavar="REC.mcap", help="held-out recordings"
     )
+    parser.add_argument(
+        "--window",
+        metavar="START:END",
+        help="fit only these seconds of each trial (either side optional, e.g. 0.72:)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
     mcmc = parser.add_argument_group("posterior by MCMC (emcee, from the least-squares optimum)")
@@ -73,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from identify import identify, result_document
+    from identify._data import parse_window
     from identify._parameters import parse_assignments, parse_bounds
 
     from .._errors import InputError
@@ -95,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         )
     fix = parse_assignments(args.fix, "--fix")
     bounds = parse_bounds(args.bounds)
+    window = parse_window(args.window)
     trials = _trials(args.recordings, args.trial, read_recording, InputError)
     validate = _trials(args.validate, None, read_recording, InputError)
     console = Console(stderr=True)
@@ -105,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
             fix=fix,
             bounds=bounds,
             validate=validate,
+            window=window,
             progress=lambda stage: status.update(stage),
         )
     document = result_document(result)
@@ -114,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         document, posterior = sample_for_model(
             result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
         )
-        for warning in posterior.chain.warnings:
+        for warning in document["mcmc"]["warnings"]:
             print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
     write_json(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
