@@ -106,6 +106,48 @@ def trial_data(trial: Trial, *, source: str = "") -> TrialData:
     )
 
 
+def window(trial: TrialData, start: float | None, end: float | None) -> TrialData:
+    """The samples of `trial` from `start` to `end` [s from its first sample] (either None:
+    that end of the trial); `InputError` if fewer than 50 samples remain."""
+    n = len(trial)
+    first = 0 if start is None else math.ceil(start / trial.sample_period - 1e-9)
+    last = n if end is None else math.floor(end / trial.sample_period + 1e-9) + 1
+    first, last = max(first, 0), min(last, n)
+    if last - first < 50:
+        raise InputError(
+            f"trial {trial.name!r}: --window {start if start is not None else ''}:"
+            f"{end if end is not None else ''} keeps {max(last - first, 0)} of its {n} samples "
+            f"({n * trial.sample_period:g} s); a fit needs at least 50"
+        )
+    cut = lambda x: None if x is None else x[first:last]
+    return dataclasses.replace(
+        trial,
+        position=cut(trial.position),
+        torque=cut(trial.torque),
+        reference=cut(trial.reference),
+    )
+
+
+def parse_window(text: str | None) -> tuple[float | None, float | None] | None:
+    """`START:END` [s], either side optional (`0.72:`, `:10`), into (start, end)."""
+    if text is None:
+        return None
+    head, colon, tail = text.partition(":")
+    try:
+        if not colon:
+            raise ValueError
+        start = float(head) if head.strip() else None
+        end = float(tail) if tail.strip() else None
+    except ValueError:
+        raise InputError(f"--window {text!r} is not START:END in seconds (e.g. 0.72:)") from None
+    for value in (start, end):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"--window {text!r}: times must be finite and >= 0")
+    if start is not None and end is not None and not start < end:
+        raise InputError(f"--window {text!r}: START must be before END")
+    return start, end
+
+
 def check_joint(trials: Sequence[TrialData]) -> str:
     """The joint kind all trials share; `InputError` if they differ."""
     kinds = {t.joint for t in trials}

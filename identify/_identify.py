@@ -6,8 +6,9 @@ The pipeline, per friction model:
 2. output error (`_output_error`) refines them by Levenberg-Marquardt on the simulated
    positions of all trials at once, with per-trial nuisance terms (initial states, segment
    states for multiple shooting, sensor offsets);
-3. the Gauss-Newton covariance sigma^2 (J^T J)^-1, mapped to physical units by the chain rule
-   of the transforms, gives standard deviations, 95 % intervals and correlations;
+3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
+   physical units by the chain rule of the transforms, gives standard deviations, 95 %
+   intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it;
 4. with `friction="auto"` every model is fitted and the least BIC chosen (`_selection`).
 
 Chirps (open-loop trials with a torque) also get a frequency-response fit, reported alongside.
@@ -32,8 +33,9 @@ from diffsim import InputError, Trial
 from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
-from . import _metrics, _selection
+from . import _covariance, _metrics, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
+from ._data import window as cut
 from ._equation_error import default_cutoff, equation_error, speed_noise
 from ._frequency_response import fit_first_order, frequency_response
 from ._log_posterior import FitProblem
@@ -61,9 +63,9 @@ class ModelFit:
     friction: str
     names: tuple[str, ...]  # free physical parameters
     values: dict[str, float]  # every physical parameter the model uses (free and fixed)
-    std: dict[str, float]
-    covariance: np.ndarray  # [free, free], physical units
-    correlation: np.ndarray
+    std: dict[str, float]  # from covariance_robust
+    covariance: np.ndarray  # [free, free], physical units: Gauss-Newton sigma^2 (J^T J)^-1
+    correlation: np.ndarray  # of covariance_robust
     fixed: dict[str, float]
     start: dict[str, float]  # equation-error values the fit started from
     trials: list[dict]
@@ -72,6 +74,9 @@ class ModelFit:
     optimiser: dict[str, Any]
     # The optimum and its layout, where `identify.sample_posterior` starts its chain.
     problem: FitProblem | None = dataclasses.field(default=None, repr=False, compare=False)
+    # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
+    covariance_robust: np.ndarray | None = None
+    uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,6 +136,7 @@ def identify(
     cutoff: float | None = None,
     max_steps: int = 200,
     tolerance: float = 1e-2,
+    window: tuple[float | None, float | None] | None = None,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -146,6 +152,8 @@ def identify(
             segments keep stick-slip from trapping the fit in a far local minimum).
         cutoff: low-pass cutoff [Hz] of the equation-error filter (default 100 Hz).
         max_steps: Levenberg-Marquardt iteration limit.
+        window: (start, end) [s from each trial's first sample] of the samples fitted
+            (validation trials too); None for either end keeps it.
         tolerance: Levenberg-Marquardt stops when a step moves every parameter by less than
             this many of its standard deviations (or lowers the cost by < 1e-6 of it).
 
@@ -164,6 +172,9 @@ def identify(
         raise InputError("no trials to fit")
     data = [trial_data(t) for t in trials]
     held_out = [trial_data(t) for t in validate]
+    if window is not None:
+        data = [cut(t, *window) for t in data]
+        held_out = [cut(t, *window) for t in held_out]
     joint = check_joint(data + held_out)
     options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance)
     notes = _notes(data, fix or {})
@@ -322,16 +333,23 @@ def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
     return _summarise(model, param, problems, layout, fit, data, start, fixed)
 
 
-def _covariance(fit: OutputErrorFit, param: Parameterisation, dof: int):
-    """sigma^2 (J^T J)^-1 of the unconstrained vector, and its physical block."""
-    sigma2 = 2 * fit.cost / max(dof, 1)
-    fisher = fit.hessian
-    cov_x = sigma2 * np.linalg.pinv(fisher)
+def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: list[str]):
+    """Gauss-Newton and robust (HAC) covariances of the free physical parameters, the Fisher
+    information in scale-free coordinates, and what the robust estimator used."""
     k = len(param.free)
     d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
-    cov = cov_x[:k, :k] * np.outer(d, d)
+    to_physical = np.outer(d, d)
+    plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
+    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
     safe = np.where(d != 0, d, 1.0)
-    return cov, fisher[:k, :k] / np.outer(safe, safe)
+    method = {
+        "std": "covariance_robust",
+        "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
+        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
+        "bandwidth from Sokal's automatic window of the influence series",
+        "bandwidth": dict(zip(names, lags, strict=True)),
+    }
+    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
@@ -339,7 +357,7 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     values = param.values(shared)
     n_data = sum(len(t) for t in data)
     n_total = int(fit.x.size)
-    cov, fisher = _covariance(fit, param, n_data - n_total)
+    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
     std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
     denominator = np.where(std_free > 0, std_free, 1.0)
     correlation = cov / np.outer(denominator, denominator)
@@ -370,7 +388,7 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         names=param.free,
         values=values,
         std=std,
-        covariance=cov,
+        covariance=plain,
         correlation=correlation,
         fixed=dict(fixed),
         start={n: float(v) for n, v in start.items()},
@@ -380,6 +398,8 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         optimiser={"method": "levenberg_marquardt", "status": fit.message,
                    "success": fit.success, "iterations": fit.steps},
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
+        covariance_robust=cov,
+        uncertainty=method,
     )  # fmt: skip
 
 
@@ -460,6 +480,8 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         "free": list(fit.names),
         "correlation": _finite(fit.correlation),
         "covariance": _finite(fit.covariance),
+        "covariance_robust": _finite(fit.covariance_robust),
+        "uncertainty": fit.uncertainty,
         "trials": fit.trials,
         "validation": result.validation,
         "optimiser": fit.optimiser,

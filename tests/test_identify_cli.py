@@ -85,6 +85,9 @@ def test_refuses_to_overwrite_without_force(recording, model, capsys):
         (["--fix", "mass=1"], "unknown parameter 'mass'"),
         (["--bounds", "damping=2:1"], "LO must be below HI"),
         (["--trial", "nope"], "--trial 'nope'"),
+        (["--window", "2"], "--window '2' is not START:END"),
+        (["--window", "3:1"], "START must be before END"),
+        (["--window", "3.99:"], "keeps 10 of its 4000 samples"),
     ],
 )
 def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
@@ -98,16 +101,22 @@ def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
 
 
 @pytest.mark.slow
-def test_shipped_free_swing_identifies_ratios_with_gravity(tmp_path):
+def test_shipped_free_swing_from_its_first_maximum_fits_within_a_degree(tmp_path):
+    # The recording's first 0.72 s (the release) loses a third of its energy in one
+    # half-swing, unlike every later one: no friction model fits it, so fit from sample 721.
     path = ROOT / "recordings" / "free_swing.mcap"
     if not path.exists():
         pytest.skip("recordings/free_swing.mcap not built yet")
     out = tmp_path / "swing.json"
-    assert main(["identify", str(path), "--friction", "coulomb", "-o", str(out)]) == 0
+    args = ["identify", str(path), "--friction", "coulomb", "--window", "0.72:", "-o", str(out)]
+    assert main(args) == 0
     doc = json.loads(out.read_text())
     assert doc["parameters"]["inertia"] == {**doc["parameters"]["inertia"], "value": 1.0}
     assert any("inertia is fixed to 1" in n for n in doc["notes"])
-    assert doc["parameters"]["gravity"]["value"] > 0
+    p = doc["parameters"]
+    assert p["gravity"]["value"] == pytest.approx(120.27, rel=0.01)  # the lead's single shooting
+    assert 0 < p["damping"]["value"] < 0.5 and 0 < p["coulomb"]["value"] < 3
+    assert doc["trials"][0]["samples"] == len(read_recording(path).trials[0].time) - 720
     assert doc["trials"][0]["metrics"]["rmse"] < np.deg2rad(1.0)
 
 

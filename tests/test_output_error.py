@@ -111,7 +111,7 @@ def test_equal_fits_reuse_one_compiled_solve_and_report_every_iteration():
     steps = [s for s, _ in seen]
     assert steps == list(range(first.steps + 1))  # step 0 evaluates the start
     costs = [c for _, c in seen]
-    assert all(b <= a for a, b in zip(costs, costs[1:]))  # accepted costs never rise
+    assert all(b <= a for a, b in zip(costs, costs[1:], strict=False))  # accepted: never up
     assert costs[-1] == pytest.approx(first.cost)
 
 
@@ -130,26 +130,26 @@ def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
     assert 0.8e-4 < rmse < 2.5e-4
 
 
-def _sweep_case(seed, data_substeps=10):
-    joint = ds.Joint(**TRUTH, friction="stribeck")
-    chirp = _trial(
-        "chirp",
-        "chirp",
-        joint,
-        ds.torque_chirp(duration=20.0, f1=10.0),
-        2 * seed,
-        substeps=data_substeps,
+def _sweep_case(seed):
+    """A 20 s torque chirp (horizontal) and a 6 s free swing (gravity 2 N m) of one Stribeck
+    joint, as `diffsim simulate` makes them: 16384-count encoder, 1e-4 rad noise."""
+    from diffsim._model import Model
+    from diffsim._synthetic import synthetic_recording
+
+    def model(gravity):
+        joint = ds.Joint(**TRUTH, gravity=gravity, friction="stribeck")
+        return Model(joint, None, 1000.0, ds.Sensor.encoder(16384, noise_std=1e-4), {})
+
+    chirp = synthetic_recording(
+        model(0.0), ["chirp"], seed=2 * seed, options={"duration": 20.0, "f1": 10.0}
     )
-    swing = _trial(
-        "swing",
-        "free_swing",
-        ds.replace(joint, gravity=2.0),
-        ds.free_swing(duration=6.0, initial_position=1.5),
-        2 * seed + 1,
-        substeps=data_substeps,
-        torque=False,
+    swing = synthetic_recording(
+        model(2.0),
+        ["free_swing"],
+        seed=2 * seed + 1,
+        options={"duration": 6.0, "initial_position": 1.5},
     )
-    return identify([chirp, swing], friction="stribeck", segment_duration=1.0)
+    return identify([*chirp.trials, *swing.trials], friction="stribeck")
 
 
 @pytest.mark.slow

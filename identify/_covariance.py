@@ -1,0 +1,93 @@
+"""Covariances of the least-squares estimate: Gauss-Newton, and one robust to correlated noise.
+
+Gauss-Newton, sigma^2 (J^T J)^-1 with sigma^2 = r^T r / dof, assumes white residuals. Encoder
+quantisation is not white: while the joint moves slowly the rounding error stays the same for
+hundreds of samples, and model error is smooth in time, so the Gauss-Newton intervals come out
+far too narrow (0.01 % where the estimates scatter by 0.3 %).
+
+The robust covariance is the sandwich H^-1 Omega H^-1 with a heteroscedasticity and
+autocorrelation consistent (HAC) Omega (Newey and West, 1987; Andrews, 1991). Written with the
+influence of each residual on the parameters, u_i = [H^-1 J^T]_{:, i} r_i [free], it is
+
+    cov = sum_l w(l / M) sum_i u_i u_{i+l}^T,
+
+summed over the lags l within each trial (trials are independent) in time order, with the
+Parzen kernel w (positive semi-definite; flat near 0, so long correlations are kept whole)
+and a bandwidth M chosen per trial from the data: M = 2 m, with m the smallest window with
+m >= 5 tau(m), tau(m) = 1 + 2 sum_{l <= m} rho(l) the integrated autocorrelation time of the
+most correlated influence series (Sokal's automatic window, as emcee's). For white residuals
+it equals the Gauss-Newton covariance up to the noise of the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _shooting
+
+_SOKAL = 5.0
+
+
+def gauss_newton(hessian: np.ndarray, cost: float, dof: int) -> np.ndarray:
+    """sigma^2 (J^T J)^+ [n, n], sigma^2 = 2 cost / dof."""
+    return (2 * cost / max(dof, 1)) * np.linalg.pinv(hessian)
+
+
+def _parzen(x: np.ndarray) -> np.ndarray:
+    x = np.abs(x)
+    return np.where(x <= 0.5, 1 - 6 * x**2 + 6 * x**3, np.where(x <= 1, 2 * (1 - x) ** 3, 0.0))
+
+
+def _cross_correlations(u: np.ndarray, lags: int) -> np.ndarray:
+    """Gamma_l = sum_i u_i u_{i+l}^T for l = 0..lags [lags + 1, k, k], by FFT."""
+    t = u.shape[0]
+    size = 1 << math.ceil(math.log2(2 * t))
+    f = np.fft.rfft(u, size, axis=0)
+    full = np.fft.irfft(np.conj(f)[:, :, None] * f[:, None, :], size, axis=0)
+    return full[: lags + 1]
+
+
+def _window(u: np.ndarray) -> int:
+    """Sokal's automatic window of the most correlated column of u [time, k]."""
+    t = u.shape[0]
+    gamma = _cross_correlations(u, t - 1)
+    diagonal = np.einsum("lkk->lk", gamma)
+    scale = np.where(diagonal[0] > 0, diagonal[0], 1.0)
+    rho = diagonal / scale
+    tau = 2 * np.cumsum(rho, axis=0) - 1  # tau(m) = 1 + 2 sum_{1..m} rho
+    m = np.arange(t)[:, None]
+    ok = m >= _SOKAL * tau
+    first = np.where(ok.any(axis=0), ok.argmax(axis=0), t - 1)
+    return int(first.max())
+
+
+def influence(b: np.ndarray, blocks: _shooting.TrialBlocks, n: int):
+    """Each residual's influence on the free parameters, in time order [time, k], and that of
+    the continuity gaps [gaps, k]: b = [H^+]_{free, :} [k, n]."""
+    dense, r = _shooting.dense_rows(blocks, n)
+    u = np.einsum("srn,kn->srk", dense, b) * r[..., None]
+    s, rows, _ = u.shape
+    samples = rows - 2  # ticks + 1; then the two gaps
+    ticks = samples - 1
+    series = np.concatenate([u[:, :ticks].reshape(-1, u.shape[-1]), u[-1, ticks : ticks + 1]])
+    return series, u[:, samples:].reshape(-1, u.shape[-1])
+
+
+def robust(hessian: np.ndarray, blocks, free: int) -> tuple[np.ndarray, list[int]]:
+    """The HAC sandwich covariance of the first `free` coordinates [free, free], and the
+    bandwidth (lags) used for each trial."""
+    n = hessian.shape[0]
+    b = np.linalg.pinv(hessian)[:free]
+    cov = np.zeros((free, free))
+    bandwidths = []
+    for trial in blocks:
+        series, gaps = influence(b, trial, n)
+        lags = min(2 * _window(series), series.shape[0] - 1)
+        gamma = _cross_correlations(series, lags)
+        w = _parzen(np.arange(lags + 1) / (lags + 1))
+        omega = gamma[0] + np.einsum("l,lij->ij", w[1:], gamma[1:] + gamma[1:].transpose(0, 2, 1))
+        cov += omega + gaps.T @ gaps
+        bandwidths.append(lags)
+    return 0.5 * (cov + cov.T), bandwidths
