@@ -151,6 +151,7 @@ class NumpyLogPosterior:
         )
         self.family, self.dof = posterior.noise_family, posterior.dof
         self.k = len(self.free)
+        self.held = None if posterior.held is None else np.asarray(posterior.held).tolist()
 
     def _physical(self, x):
         values, log_jacobian = dict(self.fixed), 0.0
@@ -195,8 +196,9 @@ class NumpyLogPosterior:
 
     def __call__(self, theta) -> float:
         theta = np.asarray(theta, dtype=float).tolist()
-        k, m = self.k, sum(self.sizes)
-        x, z, u = theta[:k], theta[k : k + m], theta[k + m :]
+        k, m = self.k, 0 if self.held is not None else sum(self.sizes)
+        x, u = theta[:k], theta[k + m :]
+        z = self.held if self.held is not None else theta[k : k + m]
         values, log_jacobian = self._physical(x)
         log_likelihood, start = 0.0, 0
         for c, t in enumerate(self.trials):
@@ -358,6 +360,7 @@ def main() -> None:
     parser.add_argument("--nuts-samples", type=int, default=200)
     parser.add_argument("--report-steps", type=int, default=1000, help="steps of the CLI run")
     parser.add_argument("--skip-report", action="store_true")
+    parser.add_argument("--skip-nuts", action="store_true")
     args = parser.parse_args()
 
     rec = recording(args.chirp, args.swing, args.noise)
@@ -367,10 +370,12 @@ def main() -> None:
     fit = result.chosen
     start = prepare(fit.problem, trial_names=tuple(tr["name"] for tr in fit.trials), std=fit.std)
     walkers, dims = start.initial.shape
+    held = 0 if start.posterior.held is None else start.posterior.held.size
     physical = physical_index(start.coordinates)
     print(
         f"least squares: {identify_time:.1f} s; {dims} sampled dimensions "
-        f"({len(physical)} parameters and noise scales), {walkers} walkers; "
+        f"({len(physical)} parameters and noise scales; {held} nuisance terms held at "
+        f"least squares), {walkers} walkers; "
         f"{jax.devices()[0].platform}",
         flush=True,
     )
@@ -414,7 +419,7 @@ def main() -> None:
     ]
     for row in rows:
         print(f"{row[0]}: {row[3]:.1f} s, min ESS {row[6]:.0f}, {row[7]:.3g} per s", flush=True)
-    nuts = run_nuts(start, args.nuts_warmup, args.nuts_samples)
+    nuts = None if args.skip_nuts else run_nuts(start, args.nuts_warmup, args.nuts_samples)
     if nuts is not None:
         nuts_ess, nuts_wall, leapfrogs, divergent = nuts
         nuts_min = float(np.min(nuts_ess[physical]))
