@@ -168,6 +168,9 @@ def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: i
             )
             f.flush()
             os.fsync(f.fileno())
+        umask = os.umask(0)  # mkstemp makes 0600; give the mode an ordinary open() would
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
