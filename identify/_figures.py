@@ -82,6 +82,11 @@ def bode(
         phase.semilogx(f, np.degrees(np.angle(h)), **style)
     coherence.semilogx(f, response["coherence"], color="tab:purple", lw=0.8)
     coherence.set_ylim(0, 1.05)
+    # Above the excited band the estimate is noise: show it only up to 1.5 x the last
+    # frequency of coherence >= 0.5.
+    good = f[np.asarray(response["coherence"]) >= 0.5]
+    if good.size:
+        coherence.set_xlim(f.min(), min(f.max(), 1.5 * good.max()))
     mag.set_ylabel("magnitude [dB]")
     phase.set_ylabel("phase [deg]")
     coherence.set_ylabel("coherence")
