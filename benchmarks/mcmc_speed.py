@@ -301,8 +301,8 @@ def run_nuts(start, warmup: int, samples: int):
         init_params=jnp.asarray(start.theta),
         extra_fields=("num_steps", "diverging"),
     )
+    draws = np.asarray(jax.block_until_ready(mcmc.get_samples()))[None]  # dispatch is async
     wall = time.perf_counter() - started
-    draws = np.asarray(mcmc.get_samples())[None]
     ess = numpyro.diagnostics.effective_sample_size(draws)
     extra = mcmc.get_extra_fields()
     return ess, wall, int(np.sum(extra["num_steps"])), int(np.sum(extra["diverging"]))
