@@ -167,7 +167,7 @@ def test_vmap_equals_loop():
     joints = batch_of_joints(5)
     batched = jax.vmap(lambda j: ds.simulate(j, C.Playback(), inputs))(joints)
     for i in range(5):
-        one = ds.simulate(jax.tree.map(lambda a: a[i], joints), C.Playback(), inputs)
+        one = ds.simulate(jax.tree.map(lambda a, i=i: a[i], joints), C.Playback(), inputs)
         np.testing.assert_array_equal(batched.position[i], one.position)
 
 
