@@ -56,14 +56,9 @@ def run(args: argparse.Namespace) -> int:
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
-    from .._units import MAX_SAMPLE_RATE
+    from ._rate import controller_rate
 
-    rate = model.sample_rate if args.rate is None else args.rate
-    if rate is None or not 0 < rate <= MAX_SAMPLE_RATE:
-        raise InputError(
-            f"--rate must be a number of Hz > 0 and at most {MAX_SAMPLE_RATE:g} (got {rate})",
-            path=args.model,
-        )
+    rate = controller_rate(model, args.rate, args.model)
     for name in ("margin", "target_stiffness", "target_damping", "amplitude"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value >= 0):
