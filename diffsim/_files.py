@@ -68,3 +68,20 @@ def write_json(path: str | os.PathLike, document: Any, *, force: bool = False) -
     with atomic_open(path, "w", force=force) as f:
         json.dump(document, f, indent=2, allow_nan=False)
         f.write("\n")
+
+
+def read_json(path: str | os.PathLike, what: str) -> dict:
+    """Read a JSON object from `path`; `InputError` naming the file if it cannot be read, is
+    not JSON, or holds something other than an object (`what` names the file's kind)."""
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError("no such file", path=path) from None
+    except OSError as e:  # a directory, no permission
+        raise InputError(f"cannot read: {e.strerror}", path=path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"not valid JSON ({e})", path=path) from None
+    if not isinstance(document, dict):
+        raise InputError(f"a {what} file must hold a JSON object", path=path)
+    return document

@@ -13,7 +13,6 @@ the rest is for people and reports.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 
 from . import controllers as C
 from ._errors import InputError
+from ._files import read_json
 from ._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
 from ._sensor import Sensor
 from ._units import MAX_SAMPLE_RATE, parameter_unit
@@ -233,16 +233,7 @@ def parse_model(document: Mapping[str, Any], *, path=None) -> Model:
 
 def load_model(path: str | Path) -> Model:
     """Read and validate a model file; `InputError` names the file and what is wrong."""
-    path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("no such file", path=path) from None
-    except OSError as e:  # a directory, no permission
-        raise InputError(f"cannot read: {e.strerror}", path=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid JSON ({e})", path=path) from None
-    return parse_model(document, path=path)
+    return parse_model(read_json(path, "model"), path=Path(path))
 
 
 def model_document(

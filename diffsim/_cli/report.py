@@ -14,25 +14,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="replace an existing output")
 
 
-def _read_json(path, what: str) -> dict:
-    import json
-    from pathlib import Path
-
-    from .._errors import InputError
-
-    try:
-        document = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError("no such file", path=path) from None
-    except OSError as e:  # a directory, no permission
-        raise InputError(f"cannot read: {e.strerror}", path=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"not valid JSON ({e})", path=path) from None
-    if not isinstance(document, dict):
-        raise InputError(f"a {what} file must hold a JSON object", path=path)
-    return document
-
-
 def _samples(model_path, document: dict):
     """The posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if absent."""
     from pathlib import Path
@@ -57,7 +38,9 @@ def _samples(model_path, document: dict):
 def _gains(path, document: dict):
     from identify._report import gains_section
 
-    gains = _check_gains(_read_json(path, "gains"), path)
+    from .._files import read_json
+
+    gains = _check_gains(read_json(path, "gains"), path)
     values = {n: e.get("value") for n, e in document["parameters"].items()}
     kp = gains.get("gains", {}).get("kp", {}).get("value")
     kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
@@ -95,10 +78,10 @@ def _check_gains(gains: dict, path) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from .._errors import InputError
-    from .._files import atomic_open, check_writable
+    from .._files import atomic_open, check_writable, read_json
 
     check_writable(args.output, force=args.force)
-    document = _read_json(args.model, "model")
+    document = read_json(args.model, "model")
     if not isinstance(document.get("parameters"), dict) or not document["parameters"]:
         raise InputError("'parameters' must be a non-empty object", path=args.model)
     from .._model import parse_model
