@@ -28,5 +28,14 @@ from ._posterior import posterior_document as posterior_document
 from ._posterior import sample_posterior as sample_posterior
 from ._posterior import samples_path as samples_path
 from ._posterior import write_samples as write_samples
-from ._report import model_report as model_report
 from ._selection import information_criteria as information_criteria
+
+
+def __getattr__(name: str):
+    # The report pulls in matplotlib and Jinja2 (a third of a second): only when asked for,
+    # so `diffsim identify` does not pay for it.
+    if name == "model_report":
+        from ._report import model_report
+
+        return model_report
+    raise AttributeError(f"module 'identify' has no attribute {name!r}")
