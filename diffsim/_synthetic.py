@@ -23,6 +23,9 @@ from .controllers import AbstractController, Playback
 
 TRIAL_KINDS = ("chirp", "free_swing", "step", "sine")
 
+# One compiled simulate for every trial of a recording (same shapes compile once).
+_simulate = jax.jit(simulate, static_argnames="substeps")
+
 
 def generate_inputs(kind: str, *, closed_loop: bool, **options) -> TrialInputs:
     """Excitation for a synthetic trial; `options` are the generator's keyword arguments."""
@@ -101,8 +104,7 @@ def synthetic_recording(
         if kind == "free_swing" or controller is None:
             controller = Playback()
         inputs = generate_inputs(kind, closed_loop=not isinstance(controller, Playback), **options)
-        run = jax.jit(simulate, static_argnames="substeps")
-        trajectory = run(
+        trajectory = _simulate(
             model.joint, controller, inputs, substeps=substeps, sensor=model.sensor, key=keys[i]
         )
         name = kind if kinds.count(kind) == 1 else f"{kind}_{i}"
@@ -133,9 +135,7 @@ def replay_recording(model: Model, recording: Recording, *, substeps: int = 10) 
         controller = _trials.controller_from_trial(trial)
         if isinstance(controller, Playback) and model.controller is not None:
             controller = model.controller
-        trajectory = jax.jit(simulate, static_argnames="substeps")(
-            model.joint, controller, inputs, substeps=substeps
-        )
+        trajectory = _simulate(model.joint, controller, inputs, substeps=substeps)
         check_finite(trajectory, model.joint, where=trial.name)
         measured = np.asarray(trial["position"])
         error = float(
