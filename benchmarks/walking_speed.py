@@ -75,24 +75,22 @@ def main() -> int:
 
             return jax.lax.scan(step, data, None, length=steps)[0].qpos
 
-    rows = []
-    for batch in args.batch:
-        values = jnp.linspace(0.3, 0.6, batch)
-        t_walk, c_walk = _timed(jax.jit(jax.vmap(walk)), values, repeats=args.repeats)
-        t_plain, c_plain = _timed(jax.jit(jax.vmap(plain)), values, repeats=args.repeats)
-        rows.append((batch, batch / t_walk, batch / t_plain, t_walk / t_plain, c_walk, c_plain))
-
     dtype = "float32" if args.float32 else "float64"
     device = jax.devices()[0].device_kind
     print(f"\nWalking: {period} s stride, {steps} steps at 1 kHz, {dtype}, {device}\n")
     print(
         "| batch | diffsim walking (sims/s) | plain MJX (sims/s) | cost ratio | compile (s) diffsim / MJX |"
     )
-    print("|---|---|---|---|---|")
-    for batch, walk_rate, plain_rate, ratio, c_walk, c_plain in rows:
+    print("|---|---|---|---|---|", flush=True)
+    # A row is printed as soon as it is measured: a run cut off by a time limit keeps its rows.
+    for batch in args.batch:
+        values = jnp.linspace(0.3, 0.6, batch)
+        t_walk, c_walk = _timed(jax.jit(jax.vmap(walk)), values, repeats=args.repeats)
+        t_plain, c_plain = _timed(jax.jit(jax.vmap(plain)), values, repeats=args.repeats)
         print(
-            f"| {batch} | {walk_rate:.2f} | {plain_rate:.2f} | {ratio:.2f} | "
-            f"{c_walk:.1f} / {c_plain:.1f} |"
+            f"| {batch} | {batch / t_walk:.2f} | {batch / t_plain:.2f} | {t_walk / t_plain:.2f} | "
+            f"{c_walk:.1f} / {c_plain:.1f} |",
+            flush=True,
         )
     return 0
 
