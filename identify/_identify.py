@@ -33,7 +33,7 @@ from diffsim import InputError, Trial
 from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
-from . import _covariance, _metrics, _selection
+from . import _covariance, _metrics, _multistart, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._equation_error import default_cutoff, equation_error, speed_noise
@@ -48,7 +48,7 @@ from ._output_error import (
     split,
     trial_problem,
 )
-from ._parameters import Parameterisation, parameterise, physical_names
+from ._parameters import Parameterisation, check_physical, parameterise, physical_names
 from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
@@ -121,6 +121,7 @@ class _Options:
     cutoff: float | None
     max_steps: int
     tolerance: float
+    restarts: bool = True
 
 
 def identify(
@@ -137,6 +138,7 @@ def identify(
     max_steps: int = 200,
     tolerance: float = 1e-2,
     window: tuple[float | None, float | None] | None = None,
+    restarts: bool = True,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -156,6 +158,8 @@ def identify(
             (validation trials too); None for either end keeps it.
         tolerance: Levenberg-Marquardt stops when a step moves every parameter by less than
             this many of its standard deviations (or lowers the cost by < 1e-6 of it).
+        restarts: restart the solver along `stribeck_velocity` (a washboard-shaped cost) until
+            no restart lowers the cost (`_multistart`); False keeps the first optimum.
 
     Returns:
         The chosen model, every fitted model, metrics and warnings.
@@ -168,6 +172,7 @@ def identify(
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
     if friction not in MODELS + ("auto",):
         raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
+    check_physical(dict(fix or {}), dict(bounds or {}))
     if not trials:
         raise InputError("no trials to fit")
     data = [trial_data(t) for t in trials]
@@ -176,7 +181,7 @@ def identify(
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
     joint = check_joint(data + held_out)
-    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance)
+    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts)
     notes = _notes(data, fix or {})
     response = {}
     for t in data:
@@ -321,16 +326,21 @@ def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
     problems = _problems(data, joint, options)
     layout = _layout(model, joint, data, options, problems)
     x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
-    fit = fit_output_error(
-        x0,
-        param,
-        tuple(problems),
-        layout,
-        rtol=_FTOL,
-        atol=options.tolerance,
-        max_steps=options.max_steps,
-    )
-    return _summarise(model, param, problems, layout, fit, data, start, fixed)
+
+    def solve(x):
+        return fit_output_error(
+            x, param, tuple(problems), layout, rtol=_FTOL, atol=options.tolerance,
+            max_steps=options.max_steps,
+        )  # fmt: skip
+
+    fit = solve(x0)
+    restarts: list[dict] = []
+    washboard = [n for n in _multistart.WASHBOARD if n in param.free]
+    if washboard and options.restarts:
+        fit, restarts = _multistart.descend(solve, fit, param, washboard)
+    summary = _summarise(model, param, problems, layout, fit, data, start, fixed)
+    summary.optimiser["restarts"] = restarts
+    return summary
 
 
 def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: list[str]):

@@ -33,7 +33,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import InputError, friction
-from diffsim._model import PARAMETER_NAMES
+from diffsim._model import _NONNEGATIVE as _MODEL_NONNEGATIVE
+from diffsim._model import _POSITIVE as _MODEL_POSITIVE
+from diffsim._model import PARAMETER_NAMES, _check_value
 
 _POSITIVE = ("inertia", "stribeck_velocity", "bristle_stiffness", "gravity")
 _NONNEGATIVE = ("damping", "coulomb", "static", "bristle_damping")
@@ -200,14 +202,18 @@ def parse_assignments(items, what: str) -> dict[str, float]:
     out = {}
     for item in items or ():
         name, sep, value = item.partition("=")
+        name = name.strip()
         try:
             if not sep:
                 raise ValueError
-            out[name.strip()] = float(value)
+            number = float(value)
         except ValueError:
             raise InputError(f"{what} {item!r} is not NAME=VALUE with a number") from None
-        if not math.isfinite(out[name.strip()]):
+        if not math.isfinite(number):
             raise InputError(f"{what} {item!r}: the value is not finite")
+        if name in out:
+            raise InputError(f"{what} {name} is given twice ({out[name]:g} and {number:g})")
+        out[name] = number
     return out
 
 
@@ -216,11 +222,46 @@ def parse_bounds(items) -> dict[str, tuple[float, float]]:
     out = {}
     for item in items or ():
         name, sep, rest = item.partition("=")
+        name = name.strip()
         lo, colon, hi = rest.partition(":")
         try:
             if not (sep and colon):
                 raise ValueError
-            out[name.strip()] = (float(lo), float(hi))
+            pair = (float(lo), float(hi))
         except ValueError:
             raise InputError(f"--bounds {item!r} is not NAME=LO:HI with numbers") from None
+        if name in out:
+            raise InputError(f"--bounds {name} is given twice")
+        out[name] = pair
     return out
+
+
+def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, float]]) -> None:
+    """`InputError`, naming the option and parameter, for a fixed value or a bound that no
+    joint can have: an unknown name, NaN or inf, a negative inertia, damping or friction (or a
+    zero where it must be > 0, as the model file's rules), LO >= HI, a bound both fixed."""
+    for name, value in fix.items():
+        _known(name, "--fix")
+        try:
+            _check_value(name, value, None)
+        except InputError as e:
+            raise InputError(f"--fix {name}={value:g}: {e}") from None
+    for name, (lo, hi) in bounds.items():
+        _known(name, "--bounds")
+        option = f"--bounds {name}={lo:g}:{hi:g}"
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise InputError(f"{option}: LO and HI must be finite")
+        if not lo < hi:
+            raise InputError(f"{option}: LO must be below HI")
+        if name in fix:
+            raise InputError(f"{option}: parameter {name!r} is both fixed and bounded")
+        if (name in _MODEL_POSITIVE or name in _MODEL_NONNEGATIVE) and lo < 0:
+            sign = "> 0" if name in _MODEL_POSITIVE else ">= 0"
+            raise InputError(f"{option}: {name} must be {sign}, so LO must be >= 0")
+
+
+def _known(name: str, option: str) -> None:
+    if name not in PARAMETER_NAMES:
+        raise InputError(
+            f"{option} {name}: unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})"
+        )

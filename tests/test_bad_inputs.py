@@ -308,12 +308,17 @@ OPTIONS = [
     (FIT + "--mcmc --resume", "--resume: no checkpoint"),
     (FIT + "--mcmc --priors {missing}", "{missing}: no such file"),
 ]
+OPTIONS += [  # non-physical --fix / --bounds values: refused before any recording is read
+    (FIT + "--fix inertia=-1", "--fix inertia=-1: parameter 'inertia'"),
+    (FIT.replace("viscous", "stribeck") + "--fix stribeck_velocity=0", "stribeck_velocity"),
+    (FIT + "--fix damping=-0.1", "--fix damping=-0.1: parameter 'damping'"),
+    (FIT + "--bounds inertia=-2:-1", "--bounds inertia=-2:-1: inertia must be > 0"),
+    (FIT + "--bounds coulomb=0:inf", "--bounds coulomb=0:inf: LO and HI must be finite"),
+    (FIT + "--bounds damping=nan:1", "--bounds damping=nan:1"),
+    (FIT + "--fix inertia=1 --fix inertia=2", "--fix inertia is given twice"),
+]
 # Accepted today (or a traceback); identify/ belongs to the identify work.
 IDENTIFY_GAPS = [
-    (FIT + "--fix inertia=-1", "inertia"),
-    (FIT.replace("viscous", "stribeck") + "--fix stribeck_velocity=0", "stribeck_velocity"),
-    (FIT + "--bounds inertia=-2:-1", "inertia"),
-    (FIT + "--fix inertia=1 --fix inertia=2", "inertia"),
     ("identify {nopos} --friction viscous -o {out}.json", "{nopos}"),  # names only the trial
     (FIT + "--mcmc --priors {dir}", "{dir}"),  # IsADirectoryError
 ]

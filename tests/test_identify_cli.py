@@ -9,6 +9,7 @@ import pytest
 import diffsim as ds
 from diffsim._cli import main
 from diffsim._mcap import read_recording, write_recording
+from identify import identify
 from tests.conftest import ROOT
 
 TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3}
@@ -88,6 +89,17 @@ def test_refuses_to_overwrite_without_force(recording, model, capsys):
         (["--window", "2"], "--window '2' is not START:END"),
         (["--window", "3:1"], "START must be before END"),
         (["--window", "3.99:"], "keeps 10 of its 4000 samples"),
+        (["--fix", "inertia=-1"], "--fix inertia=-1: parameter 'inertia': value -1.0 must be > 0"),
+        (["--fix", "coulomb=-0.2"], "--fix coulomb=-0.2: parameter 'coulomb'"),
+        (["--fix", "stribeck_velocity=0"], "stribeck_velocity': value 0.0 must be > 0"),
+        (["--fix", "damping=inf"], "--fix 'damping=inf': the value is not finite"),
+        (["--fix", "damping=1", "--fix", "damping=2"], "--fix damping is given twice"),
+        (["--bounds", "static=-1:2"], "--bounds static=-1:2: static must be >= 0"),
+        (["--bounds", "damping=0:inf"], "--bounds damping=0:inf: LO and HI must be finite"),
+        (["--bounds", "damping=nan:1"], "LO and HI must be finite"),
+        (["--bounds", "damping=1:1"], "--bounds damping=1:1: LO must be below HI"),
+        (["--bounds", "damping=0:1", "--fix", "damping=0.5"], "both fixed and bounded"),
+        (["--bounds", "mass=0:1"], "--bounds mass: unknown parameter 'mass'"),
     ],
 )
 def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
@@ -98,6 +110,14 @@ def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
     assert code == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_identify_refuses_non_physical_fixed_values_before_fitting():
+    # The API checks what the CLI checks, before any trial is read (none is given here).
+    with pytest.raises(ds.InputError, match="--fix inertia=-1"):
+        identify([], friction="viscous", fix={"inertia": -1.0})
+    with pytest.raises(ds.InputError, match="--bounds damping=-1:1"):
+        identify([], friction="viscous", bounds={"damping": (-1.0, 1.0)})
 
 
 @pytest.mark.slow

@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
 
     from identify import identify, result_document
     from identify._data import parse_window
-    from identify._parameters import parse_assignments, parse_bounds
+    from identify._parameters import check_physical, parse_assignments, parse_bounds
 
     from .._errors import InputError
     from .._files import check_writable, write_json
@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         )
     fix = parse_assignments(args.fix, "--fix")
     bounds = parse_bounds(args.bounds)
+    check_physical(fix, bounds)  # before reading any recording
     window = parse_window(args.window)
     trials = _trials(args.recordings, args.trial, read_recording, InputError)
     validate = _trials(args.validate, None, read_recording, InputError)

@@ -1,0 +1,86 @@
+"""Restarts along a washboard: escape the neighbouring local minima of stick-slip fits.
+
+With Stribeck friction the output-error cost, as a function of `stribeck_velocity`, is a
+washboard: the integrator's stick and slip decisions are taken once per substep, so a small
+change of the Stribeck curve moves a breakaway or a reversal by a whole substep somewhere in
+the trials, and the cost has a ladder of local minima a few per cent apart (on a synthetic
+chirp plus free swing: minima at -9 %, 0 % and +10 % of the true value, the outer two worse by
+some 400 in chi^2, each a proper Gauss-Newton minimum where the local model predicts no gain).
+Levenberg-Marquardt stops in whichever rung the start leads it to, with intervals of that rung,
+far narrower than the distance to the right one.
+
+The remedy is a discrete descent over rungs: from the optimum, restart the solver with the
+washboard coordinate moved by a few fixed factors (the other parameters and the nuisance kept,
+so the solver adapts them from close by), keep the first restart that lowers the cost, and
+repeat from there until no restart does. Restarts reuse the compiled solve (same shapes), and
+each costs one fit; a fit already at the global rung pays for one round of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ._parameters import Parameterisation
+
+# Parameters whose cost is a washboard (restarted along), where free.
+WASHBOARD = ("stribeck_velocity",)
+# Factors the washboard coordinate is moved by, nearest rungs first.
+FACTORS = (1.1, 1 / 1.1, 1.25, 1 / 1.25)
+ROUNDS = 4  # most rounds of restarts (each started from the best optimum so far)
+
+
+def shifted(param: Parameterisation, x: np.ndarray, name: str, factor: float) -> np.ndarray:
+    """x with the free physical parameter `name` multiplied by `factor` (kept in its bounds)."""
+    k = len(param.free)
+    values = param.values(x[:k])
+    i = param.free.index(name)
+    value = values[name] * factor
+    low, high = float(param.low[i]), float(param.high[i])
+    if param.kinds[i] == "logistic":
+        margin = 1e-6 * (high - low)
+        value = min(max(value, low + margin), high - margin)
+    values[name] = value
+    out = np.array(x, dtype=np.float64, copy=True)
+    out[:k] = param.internal(values)
+    return out
+
+
+def descend(
+    solve: Callable[[np.ndarray], object],
+    fit,
+    param: Parameterisation,
+    names: Sequence[str],
+    *,
+    factors: Sequence[float] = FACTORS,
+    rounds: int = ROUNDS,
+    gain: float = 1e-6,
+) -> tuple[object, list[dict]]:
+    """Restart `solve` (x0 -> fit with .x and .cost) from `fit` with each of `names` moved by
+    each factor; keep a restart whose cost is lower by more than `gain` of the cost.
+
+    Returns the best fit and a log of the restarts (name, factor, cost, accepted).
+    """
+    best, log = fit, []
+    for _ in range(rounds):
+        improved = False
+        for name in names:
+            for factor in factors:
+                candidate = solve(shifted(param, best.x, name, factor))
+                better = math.isfinite(candidate.cost) and (
+                    candidate.cost < best.cost - gain * abs(best.cost)
+                )
+                log.append(
+                    {"parameter": name, "factor": factor, "cost": float(candidate.cost),
+                     "accepted": bool(better)}
+                )  # fmt: skip
+                if better:
+                    best, improved = candidate, True
+                    break
+            if improved:
+                break
+        if not improved:
+            break
+    return best, log
