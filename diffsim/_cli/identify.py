@@ -33,6 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="START:END",
         help="fit only these seconds of each trial (either side optional, e.g. 0.72:)",
     )
+    parser.add_argument(
+        "--joint",
+        choices=("knee", "ankle"),
+        default="knee",
+        help="the leg joint a walking recording's swings identify (default knee)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
     mcmc = parser.add_argument_group("posterior by MCMC (emcee, from the least-squares optimum)")
@@ -105,6 +111,10 @@ def run(args: argparse.Namespace) -> int:
     window = parse_window(args.window)
     trials = _trials(args.recordings, args.trial, read_recording, InputError)
     validate = _trials(args.validate, None, read_recording, InputError)
+    # Walking trials -> the chosen leg joint's swings as one-joint trials (identify/_walking.py).
+    from identify._walking import expand
+
+    trials, validate = expand(trials, args.joint), expand(validate, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
         result = identify(

@@ -76,13 +76,14 @@ def elery_joints(**knee_fields) -> LegJoints:
     knee's (e.g. damping=, coulomb=)."""
     n = 22.0
 
-    def joint(coulomb, limit, **fields):
+    def joint(coulomb=0.0, limit=None, **fields):
         drive = Drive(gear_ratio=n, motor_inertia=0.0696 / n**2, torque_limit=limit)
         values = dict(inertia=0.0, damping=0.4169, coulomb=coulomb, friction="coulomb")
         values.update(fields)
         return Joint(drive=drive, **values)
 
-    return LegJoints(knee=joint(0.2, 120.0, **knee_fields), ankle=joint(3.0, 130.0))
+    knee_fields = {"coulomb": 0.2} | knee_fields
+    return LegJoints(knee=joint(limit=120.0, **knee_fields), ankle=joint(3.0, 130.0))
 
 
 class WalkingTrial(eqx.Module):
@@ -408,7 +409,10 @@ def simulate_walking(
         sample_period: controller tick = MuJoCo step [s].
         reference: the reference stride (default the shipped one).
 
-    Channels (SI): knee/ankle/hip .position [rad], knee/ankle .velocity [rad/s],
+    Channels (SI): knee/ankle/hip .position [rad], pelvis_x/pelvis_z .position (the
+    trolley's slides, MuJoCo qpos: forward and height less the leg length) [m] (with them
+    the recording holds the whole MuJoCo state, for inverse dynamics), knee/ankle .velocity
+    [rad/s],
     knee/ankle .torque (actuator, after saturation) [N m], grf (vertical) [N], phase (the
     hip's gait phase in [0, 1)) [1], controller.phase (controller state index into
     `STATES`) [1]. Raises `InputError` for a speed outside Table V and `SimulationError` if
@@ -436,6 +440,8 @@ def simulate_walking(
         "knee.position": out.qpos[:, KNEE],
         "ankle.position": out.qpos[:, ANKLE],
         "hip.position": out.qpos[:, HIP],
+        "pelvis_x.position": out.qpos[:, PELVIS_X],
+        "pelvis_z.position": out.qpos[:, PELVIS_Z],
         "knee.velocity": out.qvel[:, KNEE],
         "ankle.velocity": out.qvel[:, ANKLE],
         "knee.torque": out.torque[:, 0],
@@ -444,7 +450,10 @@ def simulate_walking(
         "phase": np.mod(out.phase, 1.0),
         "controller.phase": out.state.astype(float),
     }
-    channels = {k: Channel(v, role_unit(k, "rotary")) for k, v in signals.items()}
+    channels = {
+        k: Channel(v, role_unit(k, "prismatic" if k.startswith("pelvis") else "rotary"))
+        for k, v in signals.items()
+    }
     metadata = {
         "speed": speed,
         "subject": subject,
