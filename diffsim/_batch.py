@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -34,6 +35,26 @@ def shard_batch(tree, mesh: Mesh):
         if np.shape(leaf)[0] % size:
             raise ValueError(f"batch of {np.shape(leaf)[0]} does not divide over {size} devices")
     return jax.device_put(tree, sharding)
+
+
+def pad_batch(tree, multiple: int):
+    """(tree, n): every leaf's leading axis of n rows padded to a multiple of `multiple` by
+    repeating its last row (finite values, so a zero weight on them is an exact zero)."""
+    n = int(np.shape(jax.tree.leaves(tree)[0])[0])
+    pad = -n % multiple
+    if pad:
+        tree = jax.tree.map(
+            lambda leaf: jnp.concatenate([leaf, jnp.repeat(leaf[-1:], pad, 0)]), tree
+        )
+    return tree, n
+
+
+def shard_padded(tree, mesh: Mesh | None = None):
+    """(sharded tree, n): `pad_batch` to a multiple of the mesh's devices, then `shard_batch`.
+    Rows past n are padding: the caller weighs them zero or slices them off."""
+    mesh = batch_mesh() if mesh is None else mesh
+    padded, n = pad_batch(tree, mesh.devices.size)
+    return shard_batch(padded, mesh), n
 
 
 @functools.partial(jax.jit, static_argnames=("substeps", "axes"))

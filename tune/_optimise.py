@@ -23,23 +23,28 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+import os
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import jaxopt
 import numpy as np
+from jax.sharding import Mesh
 from jaxtyping import Array, Float
 
 import diffsim
+from diffsim._batch import batch_mesh, shard_batch, shard_padded
 
 from . import _objectives as O
+from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ._passivity import passivity_margin
 from ._stability import margins as stability_margins
 from ._stability import spectral_radius
 
 HUMAN_STIFFNESS = (100.0, 1000.0, 10000.0)
+_TOL = 1e-7  # of jaxopt's error, the change of the normalised iterate per step
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +137,11 @@ def tune(
     fraction: float = 0.99,
     maxiter: int = 100,
     stability_weight: float = 1e3,
+    checkpoint: str | os.PathLike | None = None,
+    checkpoint_every: int = 10,
+    resume: bool = False,
+    mesh: Mesh | None = None,
+    say: Callable[[str], None] = print,
 ) -> TunedGains:
     """Tune a controller's gains for a task.
 
@@ -149,6 +159,11 @@ def tune(
         fraction: share of samples the constraints must hold for.
         maxiter: projected-gradient iterations.
         stability_weight: weight of the penalty on log|z|_max > 0.
+        checkpoint: `.npz` the optimiser's state is written to (atomically) every
+            `checkpoint_every` iterations and at the end; `resume` continues from it, with
+            the iterates an uninterrupted run would have taken.
+        mesh: the 1-D device mesh the samples are sharded over (default: all devices).
+        say: where checkpoint messages go.
 
     Raises:
         diffsim.InputError: no gains are passive with this damping and margin.
@@ -177,23 +192,33 @@ def tune(
     start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
 
     x_start = np.array([start[n] for n in gain_names]) / scale
-    bounds_s = (jnp.asarray(lower / scale), jnp.asarray(upper / scale))
-    x0 = jnp.asarray(x_start)
-    x, iterations, error, reference = _solve(
-        x0,
-        joints,
+    mesh = batch_mesh() if mesh is None else mesh
+    spread, weights = _spread(joints, samples is not None, mesh)
+    problem = _Problem(
+        spread,
+        weights,
         task,
         jnp.asarray(scale),
         jnp.asarray(a),
         jnp.asarray(c),
-        bounds_s,
+        (jnp.asarray(lower / scale), jnp.asarray(upper / scale)),
         jnp.asarray(float(human_damping)),
-        structure=structure,
-        maxiter=maxiter,
-        human_stiffness=tuple(float(k) for k in human_stiffness),
-        stability_weight=float(stability_weight),
+    )
+    options = _Options(structure, tuple(float(k) for k in human_stiffness), float(stability_weight))
+    if maxiter < 1 or checkpoint_every < 1:
+        raise ValueError("maxiter and checkpoint_every must be at least 1")
+    x, state, reference, resumed_from = _optimise(
+        jnp.asarray(x_start),
+        problem,
+        options,
+        maxiter,
+        checkpoint=checkpoint,
+        every=checkpoint_every,
+        resume=resume,
+        say=say,
     )
     x, reference = np.asarray(x), float(reference)
+    iterations, error = int(state.iter_num), float(state.error)
 
     def gains_of(x):
         return dict(zip(gain_names, x * scale, strict=True))
@@ -208,6 +233,7 @@ def tune(
         margin=margin,
         human_stiffness=human_stiffness,
         human_damping=human_damping,
+        mesh=mesh,
     )
     base_report = verify(
         joint,
@@ -218,6 +244,7 @@ def tune(
         margin=margin,
         human_stiffness=human_stiffness,
         human_damping=human_damping,
+        mesh=mesh,
     )
     return TunedGains(
         structure=structure,
@@ -232,8 +259,9 @@ def tune(
         robust=report["robust"],
         optimiser={
             "method": "jaxopt.ProjectedGradient",
-            "iterations": int(iterations),
-            "error": float(error),
+            "iterations": iterations,
+            "error": error,
+            "resumed_from_iteration": resumed_from,
             "objective_scale": reference,
             "passivity_damping_used": damping,
             "bounds": {n: list(box[n]) for n in gain_names},
@@ -273,50 +301,119 @@ def _radii(kp, kd, joints, task, human_stiffness, human_damping):
 _jit_radii = jax.jit(_radii, static_argnames="human_stiffness")
 
 
-# One compiled solve per (structure, shapes, options): a second `tune` on another joint of
-# the same form (a changed damping, a new posterior of the same size) reuses it.
-@functools.partial(
-    jax.jit, static_argnames=("structure", "maxiter", "human_stiffness", "stability_weight")
-)
-def _solve(
-    x0,
-    joints,
-    task,
-    scale,
-    a,
-    c,
-    bounds,
-    human_damping,
-    *,
-    structure,
-    maxiter,
-    human_stiffness,
-    stability_weight,
-):
-    names = O.STRUCTURES[structure]
+class _Problem(NamedTuple):
+    """The arrays an optimisation depends on (a pytree, traced by the jitted steps)."""
 
-    def gains_of(x):
-        return dict(zip(names, x * scale, strict=True))
+    joints: diffsim.Joint  # leading sample axis, maybe padded and sharded
+    weights: Float[Array, " samples"]  # 1 per sample, 0 per padding row
+    task: O.Task
+    scale: Float[Array, " gains"]
+    a: Float[Array, " gains"]
+    c: Float[Array, ""]
+    bounds: tuple[Float[Array, " gains"], Float[Array, " gains"]]
+    human_damping: Float[Array, ""]
 
-    def projection(x, _):
-        return project_halfspace_box(x, a, c, *bounds)
+
+class _Options(NamedTuple):
+    """The static options (hashable: one compiled step per structure and shapes)."""
+
+    structure: str
+    human_stiffness: tuple[float, ...]
+    stability_weight: float
+
+
+def _objective(problem: _Problem, options: _Options):
+    """x (gains / scale) -> the weighted mean objective over the samples plus the stability
+    penalty (padding rows weigh zero)."""
+    names = O.STRUCTURES[options.structure]
+    w = problem.weights
 
     def raw(x):
-        g = gains_of(x)
-        terms = batch_terms(structure, g, joints, task)
-        radii = _radii(g["kp"], g["kd"], joints, task, human_stiffness, human_damping)
-        penalty = stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
-        return jnp.mean(terms["objective"]) + penalty
+        g = dict(zip(names, x * problem.scale, strict=True))
+        terms = batch_terms(options.structure, g, problem.joints, problem.task)
+        radii = _radii(
+            g["kp"],
+            g["kd"],
+            problem.joints,
+            problem.task,
+            options.human_stiffness,
+            problem.human_damping,
+        )
+        excess = jnp.sum(w[:, None] * jnp.maximum(jnp.log(radii), 0.0))
+        penalty = options.stability_weight * excess / (jnp.sum(w) * radii.shape[1])
+        return jnp.sum(w * terms["objective"]) / jnp.sum(w) + penalty
 
-    x0 = projection(x0, None)
-    # Normalise by the start's objective so the line search starts at the right scale.
-    reference = raw(x0)
-    reference = jnp.where(reference > 0, reference, 1.0)
-    solver = jaxopt.ProjectedGradient(
-        fun=lambda x: raw(x) / reference, projection=projection, maxiter=maxiter, tol=1e-7
+    return raw
+
+
+def _solver(problem: _Problem, options: _Options, reference):
+    raw = _objective(problem, options)
+    return jaxopt.ProjectedGradient(
+        fun=lambda x: raw(x) / reference,
+        projection=lambda x, _: project_halfspace_box(x, problem.a, problem.c, *problem.bounds),
+        tol=_TOL,
     )
-    x, state = solver.run(x0, hyperparams_proj=None)
-    return x, state.iter_num, state.error, reference
+
+
+@functools.partial(jax.jit, static_argnames="options")
+def _start(x0, problem: _Problem, options: _Options):
+    """The projected start, the objective scale, and the state after the first step (as
+    jaxopt's `run` unrolls it, so the loop's carry has the update's types)."""
+    x0 = project_halfspace_box(x0, problem.a, problem.c, *problem.bounds)
+    # Normalise by the start's objective so the line search starts at the right scale.
+    reference = _objective(problem, options)(x0)
+    reference = jnp.where(reference > 0, reference, 1.0)
+    solver = _solver(problem, options, reference)
+    x, state = solver.update(x0, solver.init_state(x0, None), None)
+    return x, state, reference
+
+
+@functools.partial(jax.jit, static_argnames="options")
+def _advance(x, state, reference, until, problem: _Problem, options: _Options):
+    """Projected-gradient steps until iteration `until` or convergence (jaxopt's `run` loop,
+    cut where a checkpoint is due): one compiled body, so the cuts change no bit."""
+    solver = _solver(problem, options, reference)
+
+    def going(carry):
+        return (carry[1].iter_num < until) & (carry[1].error > _TOL)
+
+    return jax.lax.while_loop(going, lambda carry: tuple(solver.update(*carry, None)), (x, state))
+
+
+def _optimise(x0, problem, options, maxiter, *, checkpoint, every, resume, say):
+    """Run to `maxiter` iterations or convergence, from a checkpoint when resuming, writing
+    one every `every` iterations. Returns (x, state, reference, resumed_from)."""
+    key = None if checkpoint is None else fingerprint(x0, problem, options)
+    if resume:
+        if checkpoint is None:
+            raise diffsim.InputError("--resume needs a checkpoint file")
+        template = jax.eval_shape(_start, x0, problem, options)
+        x, state, reference = read_checkpoint(checkpoint, template, key)
+        say(f"resuming tuning at iteration {int(state.iter_num)} from {checkpoint}")
+    else:
+        x, state, reference = _start(x0, problem, options)
+    resumed_from = int(state.iter_num) if resume else 0
+    step = every if checkpoint is not None else maxiter
+    while (done := int(state.iter_num)) < maxiter and float(state.error) > _TOL:
+        until = min(maxiter, (done // step + 1) * step)
+        x, state = _advance(x, state, reference, jnp.asarray(until), problem, options)
+        # A diverged simulation leaves NaN gains: nothing to resume from, keep the last good one.
+        if checkpoint is not None and np.all(np.isfinite(np.asarray(x))):
+            write_checkpoint(checkpoint, (x, state, reference), key)
+            say(f"checkpoint: iteration {int(state.iter_num)} of {maxiter} -> {checkpoint}")
+    return x, state, reference, resumed_from
+
+
+def _spread(joints, robust: bool, mesh: Mesh):
+    """(joints, weights): the samples padded and sharded over the mesh when robust and there
+    are several devices; weight 1 per sample, 0 per padding row."""
+    sharded = robust and mesh.devices.size > 1
+    n = int(np.shape(jax.tree.leaves(joints)[0])[0])
+    if sharded:
+        joints, n = shard_padded(joints, mesh)
+    rows = int(np.shape(jax.tree.leaves(joints)[0])[0])
+    weights = jnp.where(jnp.arange(rows) < n, 1.0, 0.0)
+    return joints, shard_batch(weights, mesh) if sharded else weights
 
 
 def names_of(samples, names):
@@ -367,8 +464,10 @@ def verify(
     margin: float = 0.0,
     human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
     human_damping: float = 0.0,
+    mesh: Mesh | None = None,
 ) -> dict[str, Any]:
-    """Check gains in a fresh simulation and with the exact root test.
+    """Check gains in a fresh simulation and with the exact root test (the samples sharded
+    over `mesh`, all devices by default).
 
     Returns {"performance": metrics of the nominal joint (and `mean_objective` over samples),
     "constraints": name -> {margin, unit, ok}, "robust": per-constraint fractions and
@@ -419,7 +518,7 @@ def verify(
     robust = None
     if joints is not None:
         robust = _robust_check(
-            joints, structure, task, arrays, margin, human_stiffness, human_damping
+            joints, structure, task, arrays, margin, human_stiffness, human_damping, mesh
         )
         nominal["mean_objective"] = robust.pop("mean_objective")
         nominal["mean_cost"] = robust.pop("mean_cost")
@@ -434,10 +533,12 @@ def _bound_checks(gains):
     }
 
 
-def _robust_check(joints, structure, task, gains, margin, human_stiffness, human_damping):
+def _robust_check(joints, structure, task, gains, margin, human_stiffness, human_damping, mesh):
     period = task.inputs.sample_period
     delay_samples = joints.drive.delay
-    terms = _batch_terms(structure, gains, joints, task)
+    spread, _ = _spread(joints, True, batch_mesh() if mesh is None else mesh)
+    n = int(np.shape(joints.total_damping)[0])
+    terms = {k: np.asarray(v)[:n] for k, v in _batch_terms(structure, gains, spread, task).items()}
     b = np.asarray(joints.total_damping)
     ok = {
         "passivity": np.asarray(
@@ -449,12 +550,12 @@ def _robust_check(joints, structure, task, gains, margin, human_stiffness, human
         _jit_radii(
             gains["kp"],
             gains["kd"],
-            joints,
+            spread,
             task,
             tuple(human_stiffness),
             jnp.asarray(human_damping),
         )
-    )
+    )[:n]
     for column, kh in enumerate(human_stiffness):
         ok[f"stability_kh_{kh:g}"] = radii[:, column] < 1
     if math.isfinite(task.torque_limit):

@@ -14,7 +14,7 @@ STRUCTURES = ("pd", "friction_feedforward", "admittance")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", metavar="MODEL.json")
     parser.add_argument("--rate", type=float, help="controller rate [Hz] (default: the model's)")
-    parser.add_argument("--task", required=True, choices=("track", "impedance"))
+    parser.add_argument("--task", required=True, choices=("track", "impedance", "walking"))
     parser.add_argument("-o", "--output", required=True, metavar="GAINS.json")
     parser.add_argument("--force", action="store_true", help="replace an existing output")
     parser.add_argument(
@@ -38,10 +38,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--human-stiffness", type=floats, default=[100.0, 1000.0, 10000.0], metavar="K1,K2,..."
     )
     parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
+    walking = parser.add_argument_group("--task walking (the knee-ankle leg; MODEL.json: the knee)")
+    walking.add_argument("--speed", type=float, default=1.1, help="walking speed [m/s]")
+    walking.add_argument("--subject", default="able-bodied", choices=("able-bodied", "amputee"))
+    walking.add_argument("--strides", type=float, default=1.0, help="strides in the objective")
+    walking.add_argument("--settle", type=float, default=0.0, help="strides walked before it")
     parser.add_argument("--duration", type=float, default=2.0, help="default trial length [s]")
     parser.add_argument("--amplitude", type=float, help="chirp amplitude [rad] or [N m]")
     parser.add_argument("--maxiter", type=int, default=60, help="optimiser iterations")
     parser.add_argument("--substeps", type=int, default=5, help="plant substeps per tick")
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="write the optimiser's state to GAINS.tune-checkpoint.npz every N iterations",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from GAINS.tune-checkpoint.npz"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if args.task == "walking":
+        return _walking(args)
     from .._errors import InputError
     from .._files import check_writable, write_json
     from .._model import load_model
@@ -69,6 +86,13 @@ def run(args: argparse.Namespace) -> int:
         or args.substeps < 1
     ):
         raise InputError("--duration, --maxiter and --substeps must be positive")
+    from tune._checkpoint import checkpoint_path
+
+    checkpoint = checkpoint_path(args.output)
+    if args.checkpoint_every < 1:
+        raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
+    if args.resume and not checkpoint.exists():
+        raise InputError("--resume: no checkpoint to continue", path=checkpoint)
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -97,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
         human_stiffness=args.human_stiffness,
         human_damping=args.human_damping,
         maxiter=args.maxiter,
+        checkpoint=checkpoint,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
     )
     _check_finite(result, joint)
     document = tune.gains_document(
@@ -227,3 +254,67 @@ def _print(result, output) -> None:
         print(
             f"robust: {r['samples']} samples, all constraints hold for {100 * r['fraction_all']:.2f} %"
         )
+
+
+def _walking(args: argparse.Namespace) -> int:
+    """`--task walking`: the leg's finite-state controller gains (tune._walking)."""
+    import math
+
+    from .._errors import InputError
+    from .._files import check_writable, write_json
+    from .._model import load_model
+    from ._rate import controller_rate
+
+    check_writable(args.output, force=args.force)
+    model = load_model(args.model)
+    rate = 1000.0 if args.rate is None and model.sample_rate is None else None
+    rate = rate or controller_rate(model, args.rate, args.model)
+    if args.margin is not None and not (math.isfinite(args.margin) and args.margin >= 0):
+        raise InputError(f"--margin {args.margin} must be a finite number >= 0")
+    if not (math.isfinite(args.strides) and args.strides > 0) or args.maxiter < 1:
+        raise InputError("--strides and --maxiter must be positive")
+    if not (math.isfinite(args.settle) and args.settle >= 0):
+        raise InputError(f"--settle {args.settle} must be a finite number >= 0")
+    if getattr(args, "resume", False) or args.posterior:
+        raise InputError("--resume and --posterior are not supported with --task walking")
+    from tune._walking import leg_joints, tune_walking, walking_gains_document
+
+    result = tune_walking(
+        leg_joints(model, args.model),
+        speed=args.speed,
+        subject=args.subject,
+        strides=args.strides,
+        settle=args.settle,
+        sample_period=1.0 / rate,
+        margin=args.margin,
+        human_stiffness=args.human_stiffness,
+        human_damping=args.human_damping,
+        maxiter=args.maxiter,
+        progress=lambda k, v: print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg"),
+    )
+    if not math.isfinite(result.performance["objective"]):
+        from .._errors import SimulationError
+
+        raise SimulationError("walking diverged for every gain tried; nothing written")
+    document = walking_gains_document(result, extra={"model": str(args.model)})
+    write_json(args.output, document, force=args.force)
+    _print_walking(result, args.output)
+    return 0
+
+
+def _print_walking(result, output) -> None:
+    print(f"tuned walking gains at {result.speed:g} m/s -> {output}")
+    for label, p in (
+        ("table IV/V", result.table_performance),
+        ("passive start", result.start_performance),
+        ("tuned", result.performance),
+    ):
+        print(
+            f"  {label:14s} rms knee {p['rms_knee_deg']:.3f} deg, ankle {p['rms_ankle_deg']:.3f} deg"
+        )
+    worst = min(result.constraints.items(), key=lambda item: item[1]["margin"])
+    ok = all(c["ok"] for c in result.constraints.values())
+    print(
+        f"  {len(result.constraints)} constraints {'all met' if ok else 'VIOLATED'}; "
+        f"smallest margin {worst[0]} {worst[1]['margin']:.4g}"
+    )

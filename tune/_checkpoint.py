@@ -1,0 +1,77 @@
+"""Checkpoints of the gain optimiser: its iterate and solver state in one `.npz`, atomically.
+
+`fingerprint(...)` digests everything the optimisation depends on (the start, the plant
+samples, the task, the bounds, the static options), so a checkpoint is only ever continued by
+the problem that wrote it. `write_checkpoint` goes through `diffsim._files.atomic_open`
+(temporary sibling, fsync, rename): a kill at any moment leaves the previous checkpoint or the
+new one, never half of one. `read_checkpoint` rebuilds the pytree from a template of the
+state (`jax.eval_shape` of the start), checking every leaf's shape and dtype.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from diffsim import InputError
+from diffsim._files import atomic_open
+
+
+def checkpoint_path(output: str | os.PathLike) -> Path:
+    """GAINS.json -> GAINS.tune-checkpoint.npz (beside it)."""
+    path = Path(output)
+    return path.with_name(path.stem + ".tune-checkpoint.npz")
+
+
+def fingerprint(*trees: Any) -> str:
+    """A sha256 of the structure (static fields included) and every leaf's bytes of `trees`."""
+    digest = hashlib.sha256()
+    for tree in trees:
+        leaves, treedef = jax.tree.flatten(tree)
+        digest.update(str(treedef).encode())
+        for leaf in leaves:
+            array = np.asarray(leaf)
+            digest.update(f"{array.dtype}{array.shape}".encode())
+            digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
+def write_checkpoint(path: str | os.PathLike, tree: Any, key: str) -> None:
+    """The leaves of `tree` (any pytree of arrays) and the problem's `key`, atomically."""
+    leaves = {f"leaf_{i}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(tree))}
+    with atomic_open(path, "wb", force=True) as f:
+        np.savez(f, fingerprint=np.array(key), **leaves)
+
+
+def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
+    """The pytree of `template` (arrays or `jax.ShapeDtypeStruct`s) with the checkpoint's
+    values; `InputError` if it is missing, unreadable, or of another problem."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise InputError("--resume: no checkpoint to continue", path=path) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise InputError(f"not a readable checkpoint ({e})", path=path) from None
+    if str(data.get("fingerprint", "")) != key:
+        raise InputError(
+            "the checkpoint was written for another tuning problem (model, posterior, task, "
+            "bounds or options differ); drop --resume to start anew",
+            path=path,
+        )
+    shapes, treedef = jax.tree.flatten(template)
+    leaves = []
+    for i, shape in enumerate(shapes):
+        leaf = data.get(f"leaf_{i}")
+        if leaf is None or leaf.shape != shape.shape or leaf.dtype != shape.dtype:
+            raise InputError(f"not a readable checkpoint (state leaf {i} is wrong)", path=path)
+        leaves.append(jnp.asarray(leaf))
+    return jax.tree.unflatten(treedef, leaves)
