@@ -13,6 +13,11 @@ with the Stribeck magnitude taken at the substep's starting velocity:
     p      = J v + h (u - offset);  p = p - clip(p, -h slip, h slip)
     v_next = p / (J + h damping);   q_next = q + h v_next
 
+With a `gravity` term (m g l [N m], the link's weight; optional, 0 by default) the substep's
+explicit torque also holds - gravity sin(q - gravity_angle), taken at the substep's starting
+position as `diffsim.Joint.conservative_torque` is; with kp = kd = 0 the loop is the open-loop
+playback of `torque` (`diffsim.controllers.Playback`), a free swing when `torque` is zero.
+
 The loop body is written once against a tiny array namespace, so one code path runs both on
 Python floats with `math` (batch 1: the fastest plain-Python loop) and on numpy arrays of shape
 [batch] (one numpy call per operation, vectorised over the batch, looping over time in Python).
@@ -27,9 +32,12 @@ from types import SimpleNamespace
 import numpy as np
 
 PARAMETERS = ("inertia", "damping", "coulomb", "static", "stribeck_velocity", "offset")
+GRAVITY = ("gravity", "gravity_angle")  # optional; no gravity term when both are absent
 
-SCALAR = SimpleNamespace(exp=math.exp, clip=lambda x, lo, hi: min(max(x, lo), hi))
-ARRAY = SimpleNamespace(exp=np.exp, clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi))
+SCALAR = SimpleNamespace(exp=math.exp, sin=math.sin, clip=lambda x, lo, hi: min(max(x, lo), hi))
+ARRAY = SimpleNamespace(
+    exp=np.exp, sin=np.sin, clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+)
 
 
 def simulate(
@@ -49,8 +57,9 @@ def simulate(
     """Run the loop; returns position, velocity and command at the start of each tick.
 
     Args:
-        params: the joint's `PARAMETERS` [SI units], each a float (a plain Python loop) or an
-            array of shape [batch] (vectorised over the batch); missing `offset` is 0.
+        params: the joint's `PARAMETERS` and optionally `GRAVITY` [SI units], each a float (a
+            plain Python loop) or an array of shape [batch] (vectorised over the batch);
+            missing `offset`, `gravity` and `gravity_angle` are 0.
         kp, kd: PD gains [N m/rad, N m s/rad].
         torque: feed-forward torque per tick [N m], shape [time].
         sample_period: controller tick T [s].
@@ -62,7 +71,9 @@ def simulate(
     """
     batched = any(np.ndim(params[k]) for k in params)
     xp = ARRAY if batched else SCALAR
-    p = {k: _value(params.get(k, 0.0), batched) for k in PARAMETERS}
+    p = {k: _value(params.get(k, 0.0), batched) for k in PARAMETERS + GRAVITY}
+    # Skipped, not multiplied by zero, when absent: the benchmark's horizontal joint pays no sine.
+    weight = any(k in params for k in GRAVITY)
     per_tick = [_series(a, len(torque)) for a in (torque, reference, reference_velocity, external)]
     q = _value(initial_position, batched) + 0 * p["inertia"]
     v = _value(initial_velocity, batched) + 0 * p["inertia"]
@@ -83,7 +94,8 @@ def simulate(
         for _ in range(substeps):
             ratio = v / p["stribeck_velocity"]
             slip = h * (p["coulomb"] + friction_gap * xp.exp(-(ratio * ratio)))
-            momentum = inertia * v + h * explicit
+            load = explicit - p["gravity"] * xp.sin(q - p["gravity_angle"]) if weight else explicit
+            momentum = inertia * v + h * load
             momentum = momentum - xp.clip(momentum, -slip, slip)
             v = momentum / denominator
             q = q + h * v
