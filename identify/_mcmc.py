@@ -2,7 +2,7 @@
 
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
-`identify._log_posterior`). The moves are emcee's differential-evolution mixture (DEMove 0.8,
+`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`. The moves are emcee's differential-evolution mixture (DEMove 0.8,
 DESnookerMove 0.2, as emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
 steps, 3 dimensions, 32 walkers), so a third of the steps for the same effective samples;
@@ -24,19 +24,23 @@ continues the same chain: the continuation is the chain an uninterrupted run wou
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import os
-import tempfile
 import time
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import emcee
 import numpy as np
+from jax.sharding import Mesh
 
 from diffsim import InputError
+from diffsim._batch import batch_mesh, shard_batch
+from diffsim._files import atomic_open
+
+from ._log_posterior import LogPosterior, batch_function
 
 MIN_TAUS = 50  # a chain shorter than this many autocorrelation times is flagged
 _AUTO_BLOCK = 500
@@ -140,6 +144,38 @@ def diagnose(
     return tau, burn, thin, ess, warnings
 
 
+# -- the walkers over the devices ----------------------------------------------------------------
+
+
+def sharded_log_prob(
+    posterior: LogPosterior, batch: int, mesh: Mesh | None = None
+) -> Callable[[np.ndarray], np.ndarray]:
+    """`batch_function(posterior, batch)` with each call's walkers laid along a 1-D device
+    mesh (default: all devices), so every device evaluates its slice of the ensemble.
+
+    The batch is padded (`batch_function` repeats the last walker) to a multiple of the
+    device count, so any even number of walkers runs on any number of devices; on one device
+    this is `batch_function` itself.
+    """
+    mesh = batch_mesh() if mesh is None else mesh
+    size = mesh.devices.size
+    if size == 1:
+        return batch_function(posterior, batch)
+    return batch_function(_Sharded(posterior, mesh), -(-batch // size) * size)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Sharded:
+    """A log-posterior whose `batched` places the walker axis on the mesh first: a wrapper,
+    so `identify._log_posterior` stays device-agnostic."""
+
+    posterior: LogPosterior
+    mesh: Mesh
+
+    def batched(self, thetas):
+        return self.posterior.batched(shard_batch(thetas, self.mesh))
+
+
 # -- checkpoints --------------------------------------------------------------------------------
 
 
@@ -148,34 +184,22 @@ def _fingerprint(names: Sequence[str], walkers: int) -> str:
 
 
 def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: int) -> None:
-    """The backend's chain and random state, atomically (temporary file, then rename)."""
+    """The backend's chain and random state, atomically (`diffsim._files.atomic_open`)."""
     it = backend.iteration
     name, keys, pos, has_gauss, cached = backend.random_state
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                chain=backend.chain[:it],
-                log_prob=backend.log_prob[:it],
-                accepted=backend.accepted,
-                random_name=np.array(name),
-                random_keys=np.asarray(keys),
-                random_position=np.array(pos),
-                random_gauss=np.array([has_gauss, cached], dtype=np.float64),
-                fingerprint=np.array(_fingerprint(names, backend.nwalkers)),
-                seed=np.array(seed),
-            )
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)  # mkstemp makes 0600; give the mode an ordinary open() would
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb", force=True) as f:
+        np.savez(
+            f,
+            chain=backend.chain[:it],
+            log_prob=backend.log_prob[:it],
+            accepted=backend.accepted,
+            random_name=np.array(name),
+            random_keys=np.asarray(keys),
+            random_position=np.array(pos),
+            random_gauss=np.array([has_gauss, cached], dtype=np.float64),
+            fingerprint=np.array(_fingerprint(names, backend.nwalkers)),
+            seed=np.array(seed),
+        )
 
 
 def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
@@ -185,7 +209,7 @@ def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
             data = {k: f[k] for k in f.files}
     except FileNotFoundError:
         raise InputError("no checkpoint to resume from", path=path) from None
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         raise InputError(f"not a readable checkpoint ({e})", path=path) from None
     if str(data["fingerprint"]) != _fingerprint(names, walkers):
         raise InputError(
@@ -278,6 +302,8 @@ def run_chain(
                     bar.update(it, sampler)
                     if path is not None and it % checkpoint_every == 0:
                         write_checkpoint(path, sampler.backend, names, seed)
+                        if not progress:  # the bar shows it; a log says what a kill keeps
+                            say(f"checkpoint: {it} steps -> {path}")
                 if auto:
                     tau = autocorrelation_time(sampler.get_chain())
                     settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)

@@ -32,7 +32,6 @@ from ._log_posterior import (
     FitProblem,
     LogPosterior,
     OutputErrorResiduals,
-    batch_function,
     laplace,
     log_posterior,
     physical_batch,
@@ -242,7 +241,7 @@ def prepare(
     walkers = walkers or 2 * max(16, dims + 1)
     if walkers < 2 * dims or walkers % 2:
         raise InputError(f"--walkers {walkers} must be even and at least 2 x {dims} dimensions")
-    log_prob = batch_function(posterior, walkers // 2)
+    log_prob = _mcmc.sharded_log_prob(posterior, walkers // 2)  # walkers over the devices
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
     coordinates = _coordinate_names(names, problem.problems if sample else (), trial_names)
