@@ -54,6 +54,10 @@ from ._traces import fit_trace, response_trace
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 Z95 = 1.959963984540054
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none
+# A model that contains another (Stribeck is Coulomb at static = coulomb) also starts from
+# that one's optimum, when it was fitted first (--friction auto): it can then fit no worse.
+_NESTS = {"stribeck": "coulomb"}
+_DIP = 1.1  # static / coulomb of the nested start (at 1 stribeck_velocity would be inert)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,7 +195,10 @@ def identify(
     fits = {}
     for model in MODELS if friction == "auto" else (friction,):
         say(f"fitting {model} friction")
-        fits[model] = _fit_model(model, data, joint, dict(fix or {}), dict(bounds or {}), options)
+        nested = fits.get(_NESTS.get(model, ""))
+        fits[model] = _fit_model(
+            model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
+        )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
     validation = []
     for t in held_out:
@@ -312,7 +319,16 @@ def _layout(model, joint, data, options, problems) -> Layout:
     return Layout(model, joint, options.substeps, tuple(p.nuisance_size for p in problems), gravity)
 
 
-def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
+def _nested_start(param, start, nested: ModelFit, nuisance: np.ndarray) -> np.ndarray:
+    """x from the optimum of a nested model: its shared values and nuisance, a small dip."""
+    values = dict(start)
+    values.update({n: v for n, v in nested.values.items() if n in values})
+    if "static" in param.free and "coulomb" in values:
+        values["static"] = _DIP * values["coulomb"]
+    return np.concatenate([param.internal(values), nuisance])
+
+
+def _fit_model(model, data, joint, fix, bounds, options, nested=None) -> ModelFit:
     torque = any(t.forced for t in data)
     gravity = any(t.gravity for t in data)
     names = physical_names(model, joint=joint, torque=torque, gravity=gravity)
@@ -335,6 +351,13 @@ def _fit_model(model, data, joint, fix, bounds, options) -> ModelFit:
 
     fit = solve(x0)
     restarts: list[dict] = []
+    if nested is not None and nested.problem is not None:
+        inner = nested.problem
+        other = solve(_nested_start(param, start, nested, inner.x[len(inner.param.free) :]))
+        restarts.append(
+            {"start": nested.friction, "cost": other.cost, "accepted": bool(other.cost < fit.cost)}
+        )
+        fit = other if other.cost < fit.cost else fit
     washboard = [n for n in _multistart.WASHBOARD if n in param.free]
     if washboard and options.restarts:
         fit, restarts = _multistart.descend(solve, fit, param, washboard)

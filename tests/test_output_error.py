@@ -1,6 +1,6 @@
 """Output error: transforms, the block-structured Jacobian, and recovery of known joints.
 
-The 20-seed Stribeck sweep, EMPS and the real free swing are `slow` (minutes on two cores).
+The 20-seed Stribeck sweep is in test_identify_coverage.py.
 """
 
 import dataclasses
@@ -128,40 +128,3 @@ def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
     # At the optimum the residual is the sensor's noise (1e-4 rad plus quantisation).
     rmse = result.chosen.trials[0]["metrics"]["rmse"]
     assert 0.8e-4 < rmse < 2.5e-4
-
-
-def _sweep_case(seed):
-    """A 20 s torque chirp (horizontal) and a 6 s free swing (gravity 2 N m) of one Stribeck
-    joint, as `diffsim simulate` makes them: 16384-count encoder, 1e-4 rad noise."""
-    from diffsim._model import Model
-    from diffsim._synthetic import synthetic_recording
-
-    def model(gravity):
-        joint = ds.Joint(**TRUTH, gravity=gravity, friction="stribeck")
-        return Model(joint, None, 1000.0, ds.Sensor.encoder(16384, noise_std=1e-4), {})
-
-    chirp = synthetic_recording(
-        model(0.0), ["chirp"], seed=2 * seed, options={"duration": 20.0, "f1": 10.0}
-    )
-    swing = synthetic_recording(
-        model(2.0),
-        ["free_swing"],
-        seed=2 * seed + 1,
-        options={"duration": 6.0, "initial_position": 1.5},
-    )
-    return identify([*chirp.trials, *swing.trials], friction="stribeck")
-
-
-@pytest.mark.slow
-def test_stribeck_sweep_over_20_seeds():
-    truth = dict(TRUTH, gravity=2.0)
-    covered = cases = 0
-    for seed in range(20):
-        result = _sweep_case(seed)
-        for name in ("inertia", "damping", "coulomb", "static"):
-            assert result.values[name] == pytest.approx(truth[name], rel=0.03), (seed, name)
-        assert result.values["stribeck_velocity"] == pytest.approx(0.05, rel=0.15), seed
-        for name, value in truth.items():
-            cases += 1
-            covered += abs(result.values[name] - value) <= 1.96 * result.std[name]
-    assert covered >= 0.85 * cases
