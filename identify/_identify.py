@@ -355,12 +355,17 @@ def _fit_model(model, data, joint, fix, bounds, options, nested=None) -> ModelFi
         inner = nested.problem
         other = solve(_nested_start(param, start, nested, inner.x[len(inner.param.free) :]))
         restarts.append(
-            {"start": nested.friction, "cost": other.cost, "accepted": bool(other.cost < fit.cost)}
+            {
+                "start": nested.friction,
+                "cost": float(other.cost),
+                "accepted": bool(other.cost < fit.cost),
+            }
         )
         fit = other if other.cost < fit.cost else fit
     washboard = [n for n in _multistart.WASHBOARD if n in param.free]
     if washboard and options.restarts:
-        fit, restarts = _multistart.descend(solve, fit, param, washboard)
+        fit, log = _multistart.descend(solve, fit, param, washboard)
+        restarts += log
     summary = _summarise(model, param, problems, layout, fit, data, start, fixed)
     summary.optimiser["restarts"] = restarts
     return summary
