@@ -151,7 +151,10 @@ class NumpyLogPosterior:
         )
         self.family, self.dof = posterior.noise_family, posterior.dof
         self.k = len(self.free)
-        self.held = None if posterior.held is None else np.asarray(posterior.held).tolist()
+        self.held = None if posterior.held is None else np.asarray(posterior.held)
+        array = lambda a: None if a is None else np.asarray(a)
+        self.profile, self.anchor = array(posterior.profile), array(posterior.anchor)
+        self.adjust = array(posterior.adjust)
 
     def _physical(self, x):
         values, log_jacobian = dict(self.fixed), 0.0
@@ -198,8 +201,17 @@ class NumpyLogPosterior:
         theta = np.asarray(theta, dtype=float).tolist()
         k, m = self.k, 0 if self.held is not None else sum(self.sizes)
         x, u = theta[:k], theta[k + m :]
-        z = self.held if self.held is not None else theta[k : k + m]
         values, log_jacobian = self._physical(x)
+        # The likelihood's point: the curvature adjustment x* + C (x - x*), and the nuisance
+        # sampled, held, or along its linearised profile z* + S (x - x*).
+        at = x if self.adjust is None else self.anchor + self.adjust @ (np.array(x) - self.anchor)
+        if self.held is None:
+            z = theta[k : k + m]
+        elif self.profile is None:
+            z = self.held.tolist()
+        else:
+            z = (self.held + self.profile @ (np.asarray(at) - self.anchor)).tolist()
+        likelihood_values = self._physical(list(at))[0] if self.adjust is not None else values
         log_likelihood, start = 0.0, 0
         for c, t in enumerate(self.trials):
             zt, s = z[start : start + self.sizes[c]], t["segments"]
@@ -207,11 +219,12 @@ class NumpyLogPosterior:
             q0 = t["start_position"] + t["position_scale"] * np.array(zt[:s])
             v0 = t["start_velocity"] + t["velocity_scale"] * np.array(zt[s : 2 * s])
             offset = t["position_scale"] * zt[2 * s] if t["offset"] else 0.0
-            values["_gravity"] = values.get("gravity", 0.0) if t["gravity"] else 0.0
+            v = likelihood_values
+            v["_gravity"] = v.get("gravity", 0.0) if t["gravity"] else 0.0
             rows, ends = [], []
             for j in range(s):
                 row, end_velocity = self._segment(
-                    values, t["torque"][j], float(q0[j]), float(v0[j]), t["period"]
+                    v, t["torque"][j], float(q0[j]), float(v0[j]), t["period"]
                 )
                 rows.append(row)
                 ends.append(end_velocity)
@@ -368,14 +381,20 @@ def main() -> None:
     result = identify.identify(rec.trials, friction="coulomb")
     identify_time = time.perf_counter() - t
     fit = result.chosen
-    start = prepare(fit.problem, trial_names=tuple(tr["name"] for tr in fit.trials), std=fit.std)
+    start = prepare(
+        fit.problem,
+        trial_names=tuple(tr["name"] for tr in fit.trials),
+        std=fit.std,
+        covariances=(fit.covariance, fit.covariance_robust),  # as `diffsim identify --mcmc`
+    )
     walkers, dims = start.initial.shape
     held = 0 if start.posterior.held is None else start.posterior.held.size
+    how = "held at least squares" if start.posterior.profile is None else "profiled"
     physical = physical_index(start.coordinates)
     print(
         f"least squares: {identify_time:.1f} s; {dims} sampled dimensions "
-        f"({len(physical)} parameters and noise scales; {held} nuisance terms held at "
-        f"least squares), {walkers} walkers; "
+        f"({len(physical)} parameters and noise scales; {held} nuisance terms {how}), "
+        f"{walkers} walkers; "
         f"{jax.devices()[0].platform}",
         flush=True,
     )

@@ -6,9 +6,12 @@ The sampled vector is theta = [x, z, u]:
   fit (`identify._parameters`: log, softplus, linear or logistic transforms);
 - z [nuisance]: the per-trial nuisance terms of the output-error fit (segment start states,
   sensor offsets), sampled jointly so the parameters' uncertainty includes theirs; or, when
-  there are many (short multiple-shooting segments: 2 per segment), held at their
-  least-squares values (`held`): the posterior is then conditional on them, and z is not part
-  of theta;
+  there are many (short multiple-shooting segments: 2 per segment), not part of theta but a
+  function of x: `profiled`, z(x) = z* + S (x - x*), the least-squares re-solve of z for the
+  given parameters linearised at the optimum (S = -(Jz^T Jz)^-1 Jz^T Jx), which in the
+  Gauss-Newton approximation gives the marginal posterior of x (the Schur complement of the
+  nuisance block) at no extra simulation; or `held` at z* (S = 0), the conditional posterior,
+  narrower;
 - u [channels]: the log of each channel's noise scale, sigma_c = noise_c exp(u_c), with noise_c
   the least-squares fit's estimate of the sensor noise (rad or m). A channel is the measured
   position of one trial.
@@ -21,6 +24,14 @@ with r_i = (simulated - measured) / noise_c the least-squares residuals, f the s
 Student-t density, and g_j the multiple-shooting continuity gaps, kept as the fit weighs them
 (a soft constraint that ties segment ends to the next segment's start, not data). The prior is
 of the physical values (`identify._priors`); the Jacobian terms make it one in theta.
+
+Autocorrelated residuals (model error, encoder quantisation) make the white-noise likelihood
+far too sharp. With `adjust` = C the likelihood is evaluated at x* + C (x - x*) (Ribatet,
+Cooley and Davison 2012, the curvature adjustment of a misspecified likelihood): with
+C = A^1/2 B^-1/2, A the Gauss-Newton and B the HAC covariance of x at the optimum, the
+posterior covariance of x becomes B in the Gaussian approximation, so the intervals agree with
+the least-squares fit's robust ones; for white residuals B = A and C = I. The prior is
+evaluated at x itself.
 """
 
 from __future__ import annotations
@@ -97,9 +108,12 @@ class LogPosterior(eqx.Module):
     noise: Float[Array, " channels"]
     prior: Prior  # of [free physical parameters..., sigma of each channel]
     nuisance_size: int = eqx.field(static=True)  # sampled nuisance terms (0 when held)
-    held: Float[Array, " nuisance"] | None
+    held: Float[Array, " nuisance"] | None  # z* when z is not sampled
     noise_family: str = eqx.field(static=True, default="gaussian")
     dof: float = eqx.field(static=True, default=5.0)
+    profile: Float[Array, "nuisance free"] | None = None  # S of z(x) = z* + S (x - x*)
+    anchor: Float[Array, " free"] | None = None  # x*, the optimum S and C are taken about
+    adjust: Float[Array, "free free"] | None = None  # C of the curvature adjustment
 
     @property
     def free_size(self) -> int:
@@ -114,10 +128,25 @@ class LogPosterior(eqx.Module):
         return self.free_size + self.nuisance_size + self.channels
 
     def split(self, theta: Float[Array, " theta"]):
-        """(x, z, u); z is the held nuisance when it is not sampled."""
+        """(x, z, u); z is z(x) (profiled) or z* (held) when it is not sampled."""
         k, m = self.free_size, self.nuisance_size
-        z = self.held if self.held is not None else theta[k : k + m]
-        return theta[:k], z, theta[k + m :]
+        return theta[:k], self._nuisance(theta[:k], theta[k : k + m]), theta[k + m :]
+
+    def _nuisance(self, x, sampled):
+        if self.held is None:
+            return sampled
+        if self.profile is None:
+            return self.held
+        return self.held + self.profile @ (x - self.anchor)
+
+    def likelihood_point(self, theta: Float[Array, " theta"]):
+        """(physical values, z) where the likelihood of theta is evaluated: x itself, or
+        x* + C (x - x*) under the curvature adjustment, with its z."""
+        k, m = self.free_size, self.nuisance_size
+        x = theta[:k]
+        if self.adjust is not None:
+            x = self.anchor + self.adjust @ (x - self.anchor)
+        return self.param.physical(x), self._nuisance(x, theta[k : k + m])
 
     def physical(self, theta: Float[Array, " theta"]) -> Float[Array, " sampled"]:
         """The free physical parameters then each channel's noise std, SI units."""
@@ -139,9 +168,8 @@ class LogPosterior(eqx.Module):
         return jnp.sum(jnp.log(jnp.abs(slope)))
 
     def __call__(self, theta: Float[Array, " theta"]) -> Float[Array, ""]:
-        x, z, u = self.split(theta)
-        values = self.param.physical(x)
-        data, gaps = self.residuals(values, z)
+        x, _, u = self.split(theta)
+        data, gaps = self.residuals(*self.likelihood_point(theta))
         scale = jnp.exp(u)[self.channel]
         log_f = _log_noise_density(self.noise_family, self.dof, data / scale)
         likelihood = jnp.sum(self.mask * (log_f - jnp.log(scale))) - 0.5 * jnp.sum(gaps**2)
@@ -176,9 +204,14 @@ def log_posterior(
     likelihood: Likelihood,
     nuisance_size: int,
     held: np.ndarray | None = None,
+    *,
+    profile: np.ndarray | None = None,
+    anchor: np.ndarray | None = None,
+    adjust: np.ndarray | None = None,
 ) -> LogPosterior:
     """Assemble the log-posterior of an output-error problem; with `held` (the nuisance
-    values) the nuisance is not sampled."""
+    values z*) the nuisance is not sampled, and with `profile` S it follows z* + S (x - x*),
+    x* = `anchor`; `adjust` C evaluates the likelihood at x* + C (x - x*)."""
     channel, mask, noise = residuals.channels()
     return LogPosterior(
         param,
@@ -191,6 +224,9 @@ def log_posterior(
         None if held is None else jnp.asarray(held),
         likelihood.noise,
         likelihood.dof,
+        None if profile is None else jnp.asarray(profile),
+        None if anchor is None else jnp.asarray(anchor),
+        None if adjust is None else jnp.asarray(adjust),
     )
 
 
@@ -201,8 +237,7 @@ def _scaled_jacobian(posterior: LogPosterior, theta):
     scale = jnp.exp(u)[posterior.channel]
 
     def scaled(xz):
-        x, z, _ = posterior.split(jnp.concatenate([xz, u]))
-        data, gaps = posterior.residuals(posterior.param.physical(x), z)
+        data, gaps = posterior.residuals(*posterior.likelihood_point(jnp.concatenate([xz, u])))
         return jnp.concatenate([data * posterior.mask / scale, gaps])
 
     return jax.jacfwd(scaled)(theta[: k + m])
@@ -256,3 +291,24 @@ def batch_function(posterior: LogPosterior, batch: int) -> Callable[[np.ndarray]
         return np.concatenate(out)
 
     return log_prob
+
+
+def nuisance_profile(posterior: LogPosterior, theta: np.ndarray) -> np.ndarray:
+    """S [nuisance, free] of the linearised least-squares re-solve z(x) = z* + S (x - x*), at
+    `theta` = [x*, z*, u] of a posterior that samples the nuisance: S = -(Jz^T Jz)^-1 Jz^T Jx
+    of the residuals scaled by each channel's sigma and the continuity gaps."""
+    k, m = posterior.free_size, posterior.nuisance_size
+    jac = np.asarray(_scaled_jacobian(posterior, jnp.asarray(theta)))
+    return -np.linalg.lstsq(jac[:, k : k + m], jac[:, :k], rcond=None)[0]
+
+
+def curvature_adjustment(plain: np.ndarray, robust: np.ndarray) -> np.ndarray:
+    """C = A^1/2 B^-1/2 [free, free]: the likelihood at x* + C (x - x*) has covariance
+    C^-1 A C^-T = B where it had A (A: Gauss-Newton, B: robust covariance, same coordinates)."""
+
+    def root(cov, power):
+        w, v = np.linalg.eigh(0.5 * (cov + cov.T))
+        w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
+        return (v * w**power) @ v.T
+
+    return root(plain, 0.5) @ root(robust, -0.5)

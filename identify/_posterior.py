@@ -32,8 +32,10 @@ from ._log_posterior import (
     FitProblem,
     LogPosterior,
     OutputErrorResiduals,
+    curvature_adjustment,
     laplace,
     log_posterior,
+    nuisance_profile,
     physical_batch,
     sampled_names,
 )
@@ -62,7 +64,9 @@ class Posterior:
     priors: dict[str, _priors.PriorSpec]
     likelihood: _priors.Likelihood
     predictive: dict[str, dict]
-    held_nuisance: int = 0  # nuisance terms held at least squares (not sampled)
+    held_nuisance: int = 0  # nuisance terms not sampled (profiled or held at least squares)
+    nuisance: str = "sampled"  # "sampled", "profiled" or "held"
+    adjusted: bool = False  # the likelihood's curvature adjusted to the robust covariance
 
     def summary(self) -> dict[str, dict[str, float]]:
         """name -> {mean, std, q05, q50, q95}."""
@@ -130,6 +134,10 @@ def sample_posterior(fit: ModelFit, **options) -> Posterior:
     if fit.problem is None:
         raise ValueError("this ModelFit keeps no optimum to start a chain from")
     names = tuple(t["name"] for t in fit.trials)
+    covariances = None
+    if fit.covariance_robust is not None:
+        covariances = (np.asarray(fit.covariance), np.asarray(fit.covariance_robust))
+    options.setdefault("covariances", covariances)
     return sample_problem(fit.problem, trial_names=names, std=fit.std, **options)
 
 
@@ -146,6 +154,8 @@ def sample_problem(
     resume: bool = False,
     progress: bool = False,
     predictive_draws: int = 200,
+    covariances: tuple[np.ndarray, np.ndarray] | None = None,
+    nuisance: str = "auto",
     say: Callable[[str], None] = print,
 ) -> Posterior:
     """Sample the posterior of an output-error problem with emcee.
@@ -162,9 +172,20 @@ def sample_problem(
         resume: continue the chain in `checkpoint`.
         progress: a rich progress bar.
         predictive_draws: posterior draws simulated for the predictive bands.
+        covariances: the least-squares fit's (Gauss-Newton, robust) covariances of the free
+            physical parameters [free, free]: the likelihood's curvature is adjusted to the
+            robust one (unless the priors file says `residuals = "white"`).
+        nuisance: "auto", "sample", "profile" or "hold" (`prepare`).
     """
     start = prepare(
-        problem, trial_names=trial_names, std=std, priors=priors, walkers=walkers, seed=seed
+        problem,
+        trial_names=trial_names,
+        std=std,
+        priors=priors,
+        walkers=walkers,
+        seed=seed,
+        nuisance=nuisance,
+        covariances=covariances,
     )
     chain = _mcmc.run_chain(
         start.log_prob,
@@ -204,13 +225,20 @@ def prepare(
     walkers: int | None = None,
     seed: int = 0,
     nuisance: str = "auto",
+    covariances: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Start:
     """The log-posterior of an output-error problem and the walkers' start about its optimum.
 
-    `nuisance`: "sample" the segment start states and offsets with the parameters, "hold" them
-    at the least-squares optimum, or "auto": sample them when there are at most
-    `MAX_SAMPLED_NUISANCE` (an ensemble sampler's autocorrelation time grows with the
-    dimension; short multiple-shooting segments bring two terms each)."""
+    `nuisance`: "sample" the segment start states and offsets with the parameters; "profile":
+    let them follow the parameters along the linearised least-squares re-solve (the marginal
+    posterior to first order); "hold" them at the least-squares optimum (the conditional
+    posterior); or "auto": sample them when there are at most `MAX_SAMPLED_NUISANCE` (an
+    ensemble sampler's autocorrelation time grows with the dimension; short multiple-shooting
+    segments bring two terms each), else profile them.
+
+    `covariances`: (Gauss-Newton, robust) covariances of the free physical parameters; when
+    given and the likelihood's residuals are "autocorrelated" (the default), the likelihood's
+    curvature is adjusted so that the posterior covariance is the robust one to first order."""
     param, layout = problem.param, problem.layout
     residuals = OutputErrorResiduals(tuple(problem.problems), layout)
     k = len(param.free)
@@ -225,16 +253,31 @@ def prepare(
     values.update({names[k + c]: float(noise[c] * rms[c]) for c in range(len(trial_names))})
     specs, likelihood = _priors_of(names, values, std or {}, param, priors)
     m = sum(layout.sizes)
-    if nuisance not in ("auto", "sample", "hold"):
-        raise ValueError(f"nuisance {nuisance!r} is not 'auto', 'sample' or 'hold'")
-    sample = nuisance == "sample" or (nuisance == "auto" and m <= MAX_SAMPLED_NUISANCE)
+    if nuisance not in ("auto", "sample", "profile", "hold"):
+        raise ValueError(f"nuisance {nuisance!r} is not 'auto', 'sample', 'profile' or 'hold'")
+    if nuisance == "auto":
+        nuisance = "sample" if m <= MAX_SAMPLED_NUISANCE else "profile"
+    sample = nuisance == "sample"
+    prior_ = _priors.prior([specs[n] for n in names])
+    full = log_posterior(param, residuals, prior_, likelihood, m)
+    theta_full = np.concatenate([x, u])
+    profile = nuisance_profile(full, theta_full) if nuisance == "profile" and m else None
+    adjust = None
+    if covariances is not None and likelihood.residuals == "autocorrelated" and k:
+        d = np.asarray(param.jacobian(x[:k]))
+        plain, robust = (np.asarray(c) / np.outer(d, d) for c in covariances)
+        if np.all(np.isfinite(plain)) and np.all(np.isfinite(robust)):
+            adjust = curvature_adjustment(plain, robust)
     posterior = log_posterior(
         param,
         residuals,
-        _priors.prior([specs[n] for n in names]),
+        prior_,
         likelihood,
         m,
         held=None if sample else x[k:],
+        profile=profile,
+        anchor=x[:k],
+        adjust=adjust,
     )
     theta = np.concatenate([x if sample else x[:k], u])
     dims = theta.size
@@ -282,7 +325,15 @@ def _posterior_of(start: Start, chain: _mcmc.Chain, problem, trial_names, predic
         likelihood=start.likelihood,
         predictive=predictive,
         held_nuisance=0 if start.posterior.held is None else int(start.posterior.held.size),
+        nuisance=_nuisance_mode(start.posterior),
+        adjusted=start.posterior.adjust is not None,
     )
+
+
+def _nuisance_mode(posterior: LogPosterior) -> str:
+    if posterior.held is None:
+        return "sampled"
+    return "held" if posterior.profile is None else "profiled"
 
 
 def _unit(name: str, joint: str) -> str:
@@ -316,8 +367,13 @@ def posterior_document(
     document["parameters"] = parameters
     diagnostics = posterior.chain.diagnostics(posterior.coordinates)
     held = posterior.held_nuisance
-    diagnostics["nuisance"] = "held at least squares" if held else "sampled"
-    if held:
+    diagnostics["nuisance"] = {
+        "sampled": "sampled",
+        "profiled": "profiled (linearised least-squares re-solve for each parameter set)",
+        "held": "held at least squares",
+    }[posterior.nuisance]
+    diagnostics["likelihood_adjusted"] = posterior.adjusted
+    if posterior.nuisance == "held":
         diagnostics["warnings"].append(
             f"the {held} nuisance terms (multiple-shooting segment start states, sensor "
             "offsets) are held at their least-squares values: the intervals are conditional "

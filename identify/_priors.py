@@ -20,6 +20,8 @@ A PRIORS.toml replaces any of them and chooses the noise distribution:
     [likelihood]
     noise = "student-t"      # or "gaussian" (the default)
     dof = 5                  # Student-t degrees of freedom
+    residuals = "white"      # or "autocorrelated" (the default): adjust the likelihood's
+                             # curvature to the fit's robust (HAC) covariance
 
     [inertia]
     distribution = "log-normal"
@@ -64,6 +66,7 @@ DISTRIBUTIONS: dict[str, tuple[str, str]] = {
     "half-normal": ("std", ""),
 }
 NOISE_FAMILIES = ("gaussian", "student-t")
+RESIDUALS = ("autocorrelated", "white")
 NOISE_PREFIX = "noise_std."
 
 _POSITIVE = ("inertia", "stribeck_velocity", "bristle_stiffness", "gravity")
@@ -103,15 +106,18 @@ class PriorSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Likelihood:
-    """The noise distribution of the standardised residuals: gaussian or student-t (dof)."""
+    """The noise distribution of the standardised residuals: gaussian or student-t (dof), and
+    whether they are taken as white or as autocorrelated (`identify._log_posterior`)."""
 
     noise: str = "gaussian"
     dof: float = 5.0
+    residuals: str = "autocorrelated"
 
     def as_dict(self) -> dict:
         out = {"noise": self.noise}
         if self.noise == "student-t":
             out["dof"] = self.dof
+        out["residuals"] = self.residuals
         return out
 
 
@@ -201,15 +207,20 @@ def read_priors(path: str | Path) -> tuple[dict[str, PriorSpec], Likelihood | No
 
 
 def _likelihood(entry, path) -> Likelihood:
-    if not isinstance(entry, Mapping) or set(entry) - {"noise", "dof"}:
-        raise InputError("[likelihood] takes only 'noise' and 'dof'", path=path)
+    if not isinstance(entry, Mapping) or set(entry) - {"noise", "dof", "residuals"}:
+        raise InputError("[likelihood] takes only 'noise', 'dof' and 'residuals'", path=path)
     noise = entry.get("noise", "gaussian")
     if noise not in NOISE_FAMILIES:
         raise InputError(f"[likelihood]: noise {noise!r} is not one of {NOISE_FAMILIES}", path=path)
     dof = entry.get("dof", 5.0)
     if isinstance(dof, bool) or not isinstance(dof, int | float) or not dof > 0:
         raise InputError(f"[likelihood]: dof = {dof!r} must be a number > 0", path=path)
-    return Likelihood(noise, float(dof))
+    residuals = entry.get("residuals", "autocorrelated")
+    if residuals not in RESIDUALS:
+        raise InputError(
+            f"[likelihood]: residuals {residuals!r} is not one of {RESIDUALS}", path=path
+        )
+    return Likelihood(noise, float(dof), residuals)
 
 
 def merge_priors(

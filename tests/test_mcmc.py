@@ -369,3 +369,154 @@ def test_held_nuisance_is_the_full_posterior_at_the_optimum():
     k = len(param.free)
     complete = np.concatenate([thetas[:, :k], np.tile(x[k:], (4, 1)), thetas[:, k:]], axis=1)
     np.testing.assert_allclose(held.log_prob(thetas), full.log_prob(complete), rtol=1e-12)
+
+
+# -- nuisance profile and curvature adjustment -----------------------------------------------
+
+
+def segmented_pendulum(seed=0):
+    """The pendulum cut into 4 shooting segments (8 nuisance terms)."""
+    import diffsim
+    from identify._data import TrialData
+    from identify._log_posterior import FitProblem
+    from identify._output_error import Layout, fit_output_error, trial_problem
+
+    joint = diffsim.replace(diffsim.Joint(friction="viscous"), inertia=1.0, damping=0.3)
+    joint = diffsim.replace(joint, gravity=4.0)
+    inputs = diffsim.free_swing(duration=1.0, rate=100.0, initial_position=1.0)
+    clean = np.asarray(
+        diffsim.simulate(joint, diffsim.controllers.Playback(), inputs, substeps=2).position
+    )
+    measured = clean + 2e-3 * np.random.default_rng(seed).standard_normal(clean.size)
+    data = TrialData("swing", "free_swing", "rotary", 0.01, measured, gravity=True)
+    velocity = np.gradient(measured, 0.01)
+    problem = trial_problem(
+        data, noise=2e-3, states=(measured, velocity), initial=(measured[0], 0.0), segment_ticks=25
+    )
+    param = parameterise(
+        ("inertia", "damping", "gravity", "gravity_angle"),
+        {"inertia": 1.0, "damping": 0.5, "gravity": 3.0, "gravity_angle": 0.0},
+        always_fixed={"inertia": 1.0, "gravity_angle": 0.0},
+    )
+    layout = Layout("viscous", "rotary", 2, (problem.nuisance_size,))
+    x0 = np.concatenate(
+        [param.internal({"damping": 0.5, "gravity": 3.0}), np.zeros(problem.nuisance_size)]
+    )
+    fit = fit_output_error(x0, param, (problem,), layout)
+    return param, FitProblem(param, (problem,), layout, fit.x)
+
+
+def test_profiled_nuisance_gives_the_marginal_covariance():
+    """z(x) = z* + S (x - x*): the Gauss-Newton covariance of x is the marginal one of the
+    joint (x, z) posterior (the Schur complement), not the narrower conditional one."""
+    from identify._log_posterior import laplace
+    from identify._posterior import prepare
+
+    param, fit = segmented_pendulum()
+    k = len(param.free)
+    full = prepare(fit, trial_names=("swing",), walkers=32, nuisance="sample")
+    profiled = prepare(fit, trial_names=("swing",), walkers=32, nuisance="profile")
+    held = prepare(fit, trial_names=("swing",), walkers=32, nuisance="hold")
+    assert full.theta.size == k + 8 + 1 and profiled.theta.size == held.theta.size == k + 1
+    marginal = laplace(full.posterior, full.theta)[:k, :k]
+    np.testing.assert_allclose(
+        laplace(profiled.posterior, profiled.theta)[:k, :k], marginal, rtol=1e-6
+    )
+    conditional = laplace(held.posterior, held.theta)[:k, :k]
+    assert np.all(np.diag(conditional) < 0.9 * np.diag(marginal))  # holding z narrows
+    # At the optimum the profile is z* itself: the same log-posterior as holding it.
+    np.testing.assert_allclose(
+        profiled.log_prob(profiled.theta[None]), held.log_prob(held.theta[None]), rtol=1e-12
+    )
+
+
+def test_curvature_adjustment_gives_the_robust_covariance():
+    from identify._log_posterior import curvature_adjustment, laplace
+    from identify._posterior import prepare
+
+    rng = np.random.default_rng(0)
+    a, b = (m @ m.T + 0.1 * np.eye(3) for m in rng.standard_normal((2, 3, 3)))
+    c = curvature_adjustment(a, b)
+    inverse = np.linalg.inv(c)
+    np.testing.assert_allclose(inverse @ a @ inverse.T, b, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(curvature_adjustment(a, a), np.eye(3), atol=1e-10)
+
+    param, fit = segmented_pendulum()
+    k = len(param.free)
+    plain = prepare(fit, trial_names=("swing",), walkers=32, nuisance="sample")
+    d = param.jacobian(fit.x[:k])
+    gauss_newton = laplace(plain.posterior, plain.theta)[:k, :k] * np.outer(d, d)  # physical
+    std = np.sqrt(gauss_newton.diagonal())
+    robust = np.array([[9.0, 2.0], [2.0, 4.0]]) * np.outer(std, std)  # 2 to 3x wider, correlated
+    adjusted = prepare(
+        fit,
+        trial_names=("swing",),
+        walkers=32,
+        nuisance="sample",
+        covariances=(gauss_newton, robust),
+    )
+    covariance = laplace(adjusted.posterior, adjusted.theta)[:k, :k] * np.outer(d, d)
+    np.testing.assert_allclose(covariance, robust, rtol=1e-6)
+    # The prior and the optimum are untouched: the same log-posterior at the optimum.
+    np.testing.assert_allclose(
+        adjusted.log_prob(adjusted.theta[None]), plain.log_prob(plain.theta[None]), rtol=1e-12
+    )
+
+
+# -- calibration on a chirp plus a free swing (the benchmark's problem, shorter) ----------------
+
+CHIRP_TRUTH = {"inertia": 0.05, "damping": 0.2, "coulomb": 0.1, "gravity": 0.5}
+
+
+def chirp_swing(seed: int, *, chirp=2.0, swing=1.0, noise=1e-3):
+    """A horizontal torque chirp and a free swing (Coulomb friction, gravity), 1 kHz,
+    Gaussian position noise; the truth of every sampled quantity."""
+    import diffsim
+
+    def model(gravity):
+        values = dict(CHIRP_TRUTH, gravity=gravity)
+        return diffsim.parse_model(
+            {
+                "version": 1,
+                "joint": "rotary",
+                "friction": "coulomb",
+                "parameters": {n: {"value": v} for n, v in values.items()},
+                "sensor": {"resolution": 0.0, "noise_std": noise},
+            }
+        )
+
+    options = {"duration": chirp, "amplitude": 0.5, "f0": 0.5, "f1": 10.0}
+    a = diffsim.synthetic_recording(model(0.0), ["chirp"], seed=2 * seed, options=options)
+    b = diffsim.synthetic_recording(
+        model(CHIRP_TRUTH["gravity"]),
+        ["free_swing"],
+        seed=2 * seed + 1,
+        options={"duration": swing, "initial_position": 1.0},
+    )
+    truth = CHIRP_TRUTH | {"offset": 0.0, "gravity_angle": 0.0}
+    return a.trials + b.trials, truth, noise
+
+
+def chirp_swing_coverage(seeds, steps=2000):
+    """Coverage of the 90 % intervals; 0.25 s segments give 24 nuisance terms, profiled."""
+    import identify
+    from identify._posterior import sample_posterior
+
+    inside = []
+    for seed in seeds:
+        trials, truth, noise = chirp_swing(seed)
+        fit = identify.identify(trials, friction="coulomb", segment_duration=0.25).chosen
+        post = sample_posterior(fit, steps=steps, seed=seed, predictive_draws=8, say=lambda m: 0)
+        assert post.nuisance == "profiled" and post.adjusted
+        q = np.quantile(post.samples, (0.05, 0.95), axis=0)
+        for i, n in enumerate(post.names):
+            true = noise if n.startswith("noise_std.") else truth[n]
+            inside.append(bool(q[0, i] <= true <= q[1, i]))
+    return np.mean(inside), len(inside)
+
+
+@pytest.mark.slow
+def test_credible_intervals_are_calibrated_chirp_and_swing_20_seeds():
+    fraction, cases = chirp_swing_coverage(range(20))
+    print(f"coverage of 90 % intervals (chirp + free swing): {fraction:.3f} of {cases} cases")
+    assert 0.80 <= fraction <= 0.98

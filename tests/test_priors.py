@@ -99,7 +99,11 @@ def test_toml_overrides_and_likelihood(tmp_path):
     path = tmp_path / "priors.toml"
     path.write_text(GOOD)
     overrides, likelihood = read_priors(path)
-    assert likelihood == Likelihood("student-t", 4.0)
+    assert likelihood == Likelihood("student-t", 4.0, "autocorrelated")
+    assert likelihood.as_dict()["residuals"] == "autocorrelated"
+    path.write_text("[likelihood]\nresiduals = 'white'\n")
+    assert read_priors(path)[1] == Likelihood("gaussian", 5.0, "white")
+    path.write_text(GOOD)
     defaults, values = _defaults()
     merged = merge_priors(defaults, overrides, values, path=path)
     assert merged["inertia"] == PriorSpec("log-normal", 0.07, 0.5)
@@ -126,6 +130,7 @@ def test_toml_overrides_and_likelihood(tmp_path):
         ),
         ("[likelihood]\nnoise = 'cauchy'\n", ["[likelihood]", "cauchy"]),
         ("[likelihood]\nnoise = 'student-t'\ndof = 0\n", ["dof"]),
+        ("[likelihood]\nresiduals = 'pink'\n", ["[likelihood]", "residuals", "pink"]),
         ("inertia = 3\n", ["[inertia]", "table"]),
         ("[inertia\n", ["not valid TOML"]),
     ],
