@@ -5,7 +5,9 @@ The pipeline, per friction model:
 1. equation error (IDIM-LS, `_equation_error`) on all trials gives the starting values;
 2. output error (`_output_error`) refines them by Levenberg-Marquardt on the simulated
    positions of all trials at once, with per-trial nuisance terms (initial states, segment
-   states for multiple shooting, sensor offsets);
+   states for multiple shooting, sensor offsets); a Stribeck fit is restarted along
+   `stribeck_velocity` until no restart lowers the cost (`_multistart`: its cost is a washboard
+   of local minima), and under `friction="auto"` also started from the Coulomb optimum;
 3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
    physical units by the chain rule of the transforms, gives standard deviations, 95 %
    intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it;
