@@ -88,12 +88,21 @@ class ReferenceGait:
         sole point on the ground through stance: the recorded height (mean `hip_height`)
         plus a correction (about 1 cm: the subject's segments are not Winter's) equal to
         the stance mismatch, interpolated linearly across swing and smoothed by a circular
-        moving average over `window` of the stride."""
+        moving average over `window` of the stride.
+
+        The bridge across swing starts before toe-off's corner (the last `window` / 2 of
+        stance), where this rigid foot's toe tip stands in for toes that bend and asks for
+        a pelvis up to 1.7 cm lower: carried into swing, it left the toe 0.2 mm of
+        clearance in mid-swing (people: about 1.5 cm)."""
         recorded = self.hip_height() + self.pelvis_height
         stance = self.grf > STANCE_FORCE
         mismatch = -self.sole_height() - recorded
         phase = self.phase
-        bridged = np.interp(phase, phase[stance], mismatch[stance], period=1.0)
+        toe_off = phase[np.flatnonzero(stance[:-1] & ~stance[1:])[0]]
+        anchors = stance & ((phase < toe_off - window / 2) | (phase > toe_off))
+        bridged = np.where(
+            stance, mismatch, np.interp(phase, phase[anchors], mismatch[anchors], period=1.0)
+        )
         width = max(1, int(round(window * len(phase))))
         kernel = np.ones(width) / width
         padded = np.concatenate([bridged[-width:], bridged, bridged[:width]])

@@ -9,7 +9,14 @@ and mid-stance, waits if push-off has not begun, and from push-off on follows th
 controller's time-based phase, so the swing trajectories and the hip agree. The pelvis height
 is free: the body's 75 kg ride on it, held up by the ground through this leg and, in place
 of the other leg, by a force W - F_ref(phase) (body weight less what this leg carries in the
-reference) plus a soft spring-damper to a pelvis height fitted to this leg.
+reference) plus a soft spring-damper to a pelvis height fitted to this leg. The spring-damper
+is the other leg's, so it acts only by the share of the weight that leg carries: fully in
+this leg's swing, fading out as F_ref rises to `SUPPORT_HANDOVER` W, and not at all in single
+stance, where the body rides on this leg alone. (Acting always, its damper held the body up
+by up to 340 N as the pelvis height rose after heel strike: the heel skimmed 0.5-2 mm above
+the ground for 0.12 s, slid 12 cm forward, and the stance knee stayed locked straight; the
+ankle then reached q_a,ms and q_a,po late, the hip's clock waited, and stance took 67-69 %
+of a 1.36 s stride at 1.1 m/s.)
 
 The diffsim joint models act at the knee and the ankle:
 - reflected and extra inertia (`Joint.total_inertia`) -> MJCF armature;
@@ -60,6 +67,7 @@ SMOOTHING_VELOCITY = 0.05  # rad/s: tanh width of the leg's Coulomb friction
 HIP_BANDWIDTH = 2 * np.pi * 10.0  # rad/s: the prescribed DOFs' PD
 SUPPORT_STIFFNESS = 2.0e4  # N/m: the contralateral leg's spring to the pelvis height
 SUPPORT_DAMPING = 2.0 * np.sqrt(SUPPORT_STIFFNESS * _model.BODY_MASS)  # N s/m, critical
+SUPPORT_HANDOVER = 0.2  # share of body weight on this leg (reference) that ends the spring
 
 
 class LegJoints(eqx.Module):
@@ -325,9 +333,12 @@ def simulate_leg(
         support = _lookup(trial.support, stride_phase)
         knee_cmd, knee_passive = joint_torque(joints.knee, command[0], q[KNEE], v[KNEE])
         ankle_cmd, ankle_passive = joint_torque(joints.ankle, command[1], q[ANKLE], v[ANKLE])
-        vertical = (
-            support
-            + SUPPORT_STIFFNESS * (height[0] - _model.leg_length() - q[PELVIS_Z])
+        # The contralateral leg holds the pelvis height only by the share of the weight it
+        # carries: in this leg's single stance the body rides on this leg alone.
+        weight = _model.BODY_MASS * _model.GRAVITY
+        share = jnp.clip(1.0 - (weight - support) / (SUPPORT_HANDOVER * weight), 0.0, 1.0)
+        vertical = support + share * (
+            SUPPORT_STIFFNESS * (height[0] - _model.leg_length() - q[PELVIS_Z])
             + SUPPORT_DAMPING * (height[1] - v[PELVIS_Z])
         )
         forces = jnp.stack(
