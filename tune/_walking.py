@@ -1,0 +1,550 @@
+"""tune_walking: the finite-state walking controller's per-state impedance gains, tuned to
+track the reference gait inside each state's passive (and so coupled-stable) set.
+
+Parameters: K_p and K_d of knee and ankle in early stance, mid-stance, push-off and swing
+(touchdown blends back to early stance's), and the early and mid-stance equilibrium angles
+theta_d: 20 numbers, from the Table IV/V gains at the walking speed. Objective: the RMS knee
+and ankle angle error [rad] (both joints pooled, as `diffsim.leg.walking_loss`) against the
+reference stride, over `strides` strides after `settle` strides.
+
+Constraints, per state and joint, on the drive's identified damping b and tick T:
+- passivity (Colgate and Schenkel): K_p (T/2 + T_d) + K_d <= b - delta, K_p, K_d >= 0. Each
+  (K_p, K_d) pair is projected onto its half-space cut by a box (`project_halfspace_box`,
+  closed form), so every iterate is passive, and so are the spline blends between states
+  (the set is convex and a blend is a convex combination of two of its points);
+- coupled stability against a human spring K_h (Elery Appendix B): the exact root test per
+  state, joint and K_h, and along every blend between consecutive states; a penalty on
+  log |z|max > 0 while solving (inside the passive set it never acts: a passive controller
+  coupled to a passive human is stable), checked afterwards.
+
+The Table IV gains (K_d 11-23 N m s/rad against b = 0.42) are far outside the passive set
+(Elery rely on coupled stability alone); the start keeps each table K_p up to the passive
+limit and cuts K_d to what passivity leaves (`passive_start`), and the result gives the
+table gains, the passive start and the tuned gains, each with its errors and margins.
+
+Gradients: contact chatter and state switches make the loss kinked on a scale far below any
+useful step, and over a whole stride the exact derivative is dominated by them. Measured at
+the 1.1 m/s table gains over one stride: d loss / d K_p (early-stance knee) by reverse mode
+-4.5e3 rad/(N m/rad), by central differences 0.67 (h = 1e-3), -0.11 (1e-2), 7e-3 (0.1),
+1.2e-3 (1), 1.0e-4 (10). So the gradient used is a central difference over a step that
+spans many kinks (`step`, a fraction of each parameter's box: the slope of the loss
+smoothed over that width), computed as one vmapped batch of 2 x 20 walks and given to JAX
+as the loss's `custom_vjp`. jaxopt's `ProjectedGradient` (no momentum, backtracking on the
+loss itself) takes the steps; the best point visited is returned, so the tuned loss is never
+above the start's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import jaxopt
+import numpy as np
+from jaxtyping import Array, Float
+
+from diffsim import leg
+
+from ._optimise import HUMAN_STIFFNESS, project_halfspace_box
+from ._passivity import passivity_margin
+from ._stability import margins as stability_margins
+from ._stability import spectral_radius
+
+STATES = leg.STATES[:4]  # rows of WalkingGains.stiffness / damping
+JOINTS = ("knee", "ankle")
+EQUILIBRIUM_RANGE = 0.2  # rad: theta_d may move this far from the table's
+BLEND_POINTS = 11  # points checked along each spline blend between two states
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkingTuned:
+    """What `tune_walking` found and how it checked it.
+
+    gains, start, table: `WalkingGains` tuned, the projected start, Table IV/V;
+    performance, start_performance, table_performance: RMS errors (`walking_errors`);
+    constraints: name -> {margin, unit, ok, ...}, per state and joint, for the tuned gains;
+    table_constraints: the same for the table gains; optimiser: method, iterations, timing,
+    objective history.
+    """
+
+    speed: float
+    sample_period: float
+    gains: leg.WalkingGains
+    start: leg.WalkingGains
+    table: leg.WalkingGains
+    performance: dict[str, float]
+    start_performance: dict[str, float]
+    table_performance: dict[str, float]
+    constraints: dict[str, Any]
+    table_constraints: dict[str, Any]
+    optimiser: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Space:
+    """The scaled coordinates x [20]: K_p / kp_max [8], K_d / kd_max [8], (theta_d - table)
+    / EQUILIBRIUM_RANGE [4]; passivity per (state, joint) pair: a . (x_kp, x_kd) <= c."""
+
+    kp_max: np.ndarray  # [4, 2] N m/rad
+    kd_max: np.ndarray  # [4, 2] N m s/rad
+    a: np.ndarray  # [8, 2]
+    c: np.ndarray  # [8]
+    lower: np.ndarray  # [20]
+    upper: np.ndarray  # [20]
+    table: leg.WalkingGains
+
+    def gains(self, x: Float[Array, " 20"]) -> leg.WalkingGains:
+        kp = x[:8].reshape(4, 2) * self.kp_max
+        kd = x[8:16].reshape(4, 2) * self.kd_max
+        theta = self.table.equilibrium + EQUILIBRIUM_RANGE * x[16:].reshape(2, 2)
+        return dataclasses.replace(self.table, stiffness=kp, damping=kd, equilibrium=theta)
+
+    def coordinates(self, gains: leg.WalkingGains) -> np.ndarray:
+        kp = np.asarray(gains.stiffness) / self.kp_max
+        kd = np.asarray(gains.damping) / self.kd_max
+        theta = (np.asarray(gains.equilibrium) - np.asarray(self.table.equilibrium)) / (
+            EQUILIBRIUM_RANGE
+        )
+        return np.concatenate([kp.ravel(), kd.ravel(), theta.ravel()])
+
+    def passive_start(self, gains: leg.WalkingGains) -> np.ndarray:
+        """A passive point near `gains`: each K_p kept up to its box, K_d cut to what
+        passivity leaves (the Euclidean projection would trade stiffness for damping)."""
+        x = np.clip(self.coordinates(gains), self.lower, self.upper)
+        lag = self.a[:, 0] / self.kp_max.ravel()
+        kp = x[:8] * self.kp_max.ravel()
+        room = np.maximum(self.c - lag * kp, 0.0)
+        x[8:16] = np.minimum(x[8:16], room / self.kd_max.ravel())
+        return x
+
+    def project(self, x: Float[Array, " 20"]) -> Float[Array, " 20"]:
+        """Onto every pair's passive half-space within the box (and theta_d's box)."""
+        pairs = jnp.stack([x[:8], x[8:16]], axis=-1)
+        lower = jnp.asarray(self.lower[:16].reshape(2, 8).T)
+        upper = jnp.asarray(self.upper[:16].reshape(2, 8).T)
+        projected = jax.vmap(project_halfspace_box)(
+            pairs, jnp.asarray(self.a), jnp.asarray(self.c), lower, upper
+        )
+        theta = jnp.clip(x[16:], self.lower[16:], self.upper[16:])
+        return jnp.concatenate([projected[:, 0], projected[:, 1], theta])
+
+
+def _space(joints: leg.LegJoints, table, sample_period: float, margin: float) -> _Space:
+    """Boxes K_p in [0, passive limit at K_d = 0], K_d in [0, b - delta] per joint."""
+    b, lag = [], []
+    for name in JOINTS:
+        joint = getattr(joints, name)
+        b.append(float(joint.total_damping))
+        lag.append(sample_period / 2 + joint.drive.delay * sample_period)
+    b, lag = np.array(b), np.array(lag)
+    room = b - margin
+    if not np.all(room > 0):
+        from diffsim import InputError
+
+        bad = JOINTS[int(np.argmin(room))]
+        raise InputError(
+            f"parameter 'damping' of the {bad}: b = {b.min():.6g} N m s/rad leaves no passive "
+            f"gains with margin {margin}"
+        )
+    kp_max = np.broadcast_to(room / lag, (4, 2)).copy()
+    kd_max = np.broadcast_to(room, (4, 2)).copy()
+    # A hair inside, so rounding never leaves a projected point on the wrong side.
+    c = np.broadcast_to(room * (1 - 1e-9), (4, 2)).ravel()
+    a = np.stack([(lag * kp_max).ravel(), kd_max.ravel()], axis=-1)
+    lower = np.concatenate([np.zeros(16), -np.ones(4)])
+    upper = np.ones(20)
+    return _Space(kp_max, kd_max, a, c, lower, upper, table)
+
+
+LINK_PARAMETERS = ("inertia", "gravity", "gravity_angle")  # MuJoCo's links carry these
+
+
+def leg_joints(model, path=None) -> leg.LegJoints:
+    """The leg's joints with a model file's joint at the knee: Elery's knee actuator
+    (`leg.elery_joints`) with the parameters the file names and its friction model, except
+    the link's inertia and gravity (MuJoCo's shank and foot carry those); Elery's ankle.
+
+    `InputError` for a drive delay (the leg does not model one)."""
+    import diffsim
+    from diffsim._model import joint_parameters
+
+    if model.joint.drive.delay:
+        raise diffsim.InputError(
+            "parameter 'delay': the walking leg does not model a drive delay", path=path
+        )
+    names = [n for n in model.document.get("parameters", {}) if n not in LINK_PARAMETERS]
+    joints = leg.elery_joints()
+    knee = diffsim.replace(joints.knee, **joint_parameters(model.joint, names))
+    knee = dataclasses.replace(knee, friction=model.joint.friction)
+    return dataclasses.replace(joints, knee=knee)
+
+
+def walking_errors(
+    gains: leg.WalkingGains,
+    joints: leg.LegJoints,
+    reference: leg.ReferenceGait,
+    trial: leg.WalkingTrial,
+    settle: int = 0,
+) -> Float[Array, " 2"]:
+    """RMS knee and ankle angle errors [rad] against the reference, from tick `settle` on."""
+    out = leg.simulate_leg(joints, leg.walking_controller(gains, reference), trial)
+    error = (out.qpos[:, 3:5] - out.reference)[settle:]  # qpos columns knee, ankle
+    return jnp.sqrt(jnp.mean(error * error, axis=0))
+
+
+def _pooled(errors):
+    return jnp.sqrt(jnp.mean(errors * errors))
+
+
+def central_difference_gradient(
+    batch: Callable, x: np.ndarray, step: float, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """The central-difference slope of a function over +-`step` in each coordinate (clipped
+    into [lower, upper]); `batch` evaluates it at the 2 n points [2 n, n] at once."""
+    eye = np.eye(x.shape[0]) * step
+    plus, minus = np.minimum(x + eye, upper), np.maximum(x - eye, lower)
+    values = np.asarray(batch(jnp.asarray(np.concatenate([plus, minus]))))
+    n = x.shape[0]
+    width = np.diagonal(plus - minus)
+    return np.where(width > 0, (values[:n] - values[n:]) / np.where(width > 0, width, 1.0), 0.0)
+
+
+def _with_gradient(value: Callable, gradient: Callable) -> Callable:
+    """x -> (value(x), value(x)) whose reverse-mode derivative is `gradient(x)` (both run
+    eagerly on concrete arrays, each a compiled function); the second output is jaxopt's aux."""
+
+    @jax.custom_vjp
+    def f(x):
+        v = value(x)
+        return v, v
+
+    def forward(x):
+        return f(x), x
+
+    def backward(x, cotangents):
+        return (cotangents[0] * jnp.asarray(gradient(np.asarray(x))),)
+
+    f.defvjp(forward, backward)
+    return f
+
+
+def _radii(kp, kd, joints, sample_period, human_stiffness, human_damping):
+    """|z|max [..., joint, K_h] for gains kp, kd [..., 2] (columns knee, ankle)."""
+
+    def one(p, d, joint):
+        return jax.vmap(
+            lambda kh: spectral_radius(
+                p,
+                d,
+                joint.total_inertia,
+                joint.total_damping,
+                sample_period,
+                human_stiffness=kh,
+                human_damping=human_damping,
+                delay_samples=joint.drive.delay,
+            )
+        )(jnp.asarray(human_stiffness))
+
+    knee = jnp.vectorize(lambda p, d: one(p, d, joints.knee), signature="(),()->(k)")
+    ankle = jnp.vectorize(lambda p, d: one(p, d, joints.ankle), signature="(),()->(k)")
+    return jnp.stack([knee(kp[..., 0], kd[..., 0]), ankle(kp[..., 1], kd[..., 1])], axis=-2)
+
+
+def tune_walking(
+    joints: leg.LegJoints,
+    *,
+    speed: float = 1.1,
+    subject: str = "able-bodied",
+    reference: leg.ReferenceGait | None = None,
+    strides: float = 1.0,
+    settle: float = 0.0,
+    sample_period: float = 1e-3,
+    margin: float | None = None,
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
+    human_damping: float = 0.0,
+    maxiter: int = 20,
+    step: float = 0.05,
+    maxls: int = 6,
+    stability_weight: float = 1e3,
+    start: leg.WalkingGains | None = None,
+    progress: Callable[[int, float], None] | None = None,
+) -> WalkingTuned:
+    """Tune the walking controller's per-state impedance gains to track the reference gait.
+
+    Args:
+        joints: knee and ankle joint models (their total damping b sets the passive sets).
+        speed: walking speed [m/s] (Table V, 0.9 to 1.6); subject: Table V's rows.
+        reference: the reference stride (default the shipped one).
+        strides: strides in the objective; settle: strides walked before it counts.
+        sample_period: controller tick = MuJoCo step [s].
+        margin: passivity margin delta [N m s/rad] (default 10 % of the smaller damping).
+        human_stiffness: K_h [N m/rad]; human_damping: B_h [N m s/rad].
+        maxiter: projected-gradient iterations (each 2 x 20 + up to `maxls` + 1 walks).
+        step: central-difference half-width, as a fraction of each parameter's box.
+        start: gains to start from (default Table IV/V at `speed`), projected first.
+        progress: called with (iteration, objective [rad]) after each iteration.
+
+    Raises:
+        diffsim.InputError: a speed outside Table V, or no passive gains with this margin.
+    """
+    wall = time.perf_counter()
+    reference = leg.load_reference_gait() if reference is None else reference
+    table = leg.table_gains(speed, subject)
+    if margin is None:
+        margin = 0.1 * min(float(j.total_damping) for j in (joints.knee, joints.ankle))
+    space = _space(joints, table, sample_period, margin)
+    trial = leg.walking_trial(
+        reference, speed=speed, strides=settle + strides, sample_period=sample_period
+    )
+    settle_ticks = int(round(settle * trial.period / sample_period))
+    kh = tuple(float(k) for k in human_stiffness)
+
+    def loss(x):
+        return _pooled(walking_errors(space.gains(x), joints, reference, trial, settle_ticks))
+
+    def penalty(x):  # on log |z|max > 0, per state, joint and K_h
+        g = space.gains(x)
+        radii = _radii(g.stiffness, g.damping, joints, sample_period, kh, human_damping)
+        return stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
+
+    # Two compiled walks (one, and a batch of 2 x 20) serve the whole solve; jaxopt runs
+    # eagerly around them (jitting its loop around MJX costs minutes of compile).
+    single, batch = jax.jit(loss), jax.jit(jax.vmap(loss))
+    penalty_and_grad = jax.jit(jax.value_and_grad(penalty))
+    # A passive start, and then exactly on jaxopt's feasible set (a no-op up to rounding).
+    x0 = space.passive_start(table if start is None else start)
+    x0 = np.asarray(space.project(jnp.asarray(x0)))
+    scale = float(single(x0))
+    scale = scale if scale > 0 and math.isfinite(scale) else 1.0
+
+    def value(x):
+        return single(x) / scale + penalty_and_grad(x)[0]
+
+    def gradient(x):
+        fd = central_difference_gradient(batch, x, step, space.lower, space.upper)
+        return fd / scale + np.asarray(penalty_and_grad(jnp.asarray(x))[1])
+
+    project = jax.jit(space.project)
+    solver = jaxopt.ProjectedGradient(
+        fun=_with_gradient(value, gradient),
+        projection=lambda x, _: project(x),
+        has_aux=True,
+        acceleration=False,  # monotone steps on a kinked loss
+        maxls=maxls,
+        maxiter=maxiter,
+        tol=1e-6,
+        jit=False,
+    )
+    x, state = jnp.asarray(x0), solver.init_state(jnp.asarray(x0), hyperparams_proj=None)
+    visited, history, converged = [], [], False
+    for k in range(maxiter):
+        x_next, state = solver.update(x, state, hyperparams_proj=None)
+        loss_value = float(state.aux) * scale  # the walk's RMS error at x, before this step
+        visited.append((loss_value, np.asarray(x)))
+        history.append(loss_value)
+        if progress is not None:
+            progress(k, loss_value)
+        x = x_next
+        if not float(state.error) > solver.tol:  # the projected gradient step is ~0
+            converged = True
+            break
+    final = float(single(x))
+    visited.append((final, np.asarray(x)))
+    history.append(final)
+    best_value, best = min(visited, key=lambda pair: pair[0] if math.isfinite(pair[0]) else 1e300)
+    tuned = space.gains(jnp.asarray(best))
+    start_gains = space.gains(jnp.asarray(x0))
+
+    check = jax.jit(
+        lambda x: walking_errors(space.gains(x), joints, reference, trial, settle_ticks)
+    )
+    return WalkingTuned(
+        speed=speed,
+        sample_period=sample_period,
+        gains=tuned,
+        start=start_gains,
+        table=table,
+        performance=_performance(check(jnp.asarray(best))),
+        start_performance=_performance(check(jnp.asarray(x0))),
+        table_performance=_performance(check(jnp.asarray(space.coordinates(table)))),
+        constraints=walking_constraints(tuned, joints, sample_period, margin, kh, human_damping),
+        table_constraints=walking_constraints(
+            table, joints, sample_period, margin, kh, human_damping
+        ),
+        optimiser={
+            "method": "jaxopt.ProjectedGradient (no momentum, backtracking), central-difference"
+            " gradient",
+            "iterations": len(history) - 1,
+            "walks_at_most": (len(history) - 1) * (2 * 20 + maxls + 1),
+            "maxiter": maxiter,
+            "step": step,
+            "best_iteration": int(np.argmin([v if math.isfinite(v) else 1e300 for v in history])),
+            "history": history,
+            "margin": margin,
+            "strides": strides,
+            "settle": settle,
+            "wall_time": time.perf_counter() - wall,
+            "scaled_coordinates": best.tolist(),
+            "best_objective": best_value,
+            "converged": converged,
+            "gradient_mapping_error": float(state.error),
+        },
+    )
+
+
+def _performance(errors) -> dict[str, float]:
+    knee, ankle = (float(e) for e in np.asarray(errors))
+    pooled = math.sqrt((knee * knee + ankle * ankle) / 2)
+    return {
+        "objective": pooled,
+        "rms_knee": knee,
+        "rms_ankle": ankle,
+        "rms_knee_deg": math.degrees(knee),
+        "rms_ankle_deg": math.degrees(ankle),
+    }
+
+
+def walking_constraints(
+    gains: leg.WalkingGains,
+    joints: leg.LegJoints,
+    sample_period: float,
+    margin: float,
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
+    human_damping: float = 0.0,
+) -> dict[str, Any]:
+    """Every constraint's margin: per state and joint, passivity (b - K_p (T/2 + T_d) - |K_d|
+    - delta [N m s/rad]), gain bounds (K_p, K_d >= 0) and coupled stability per K_h (1 -
+    |z|max, with gain and phase margins); per joint, stability along the blends between
+    consecutive states (the worst of `BLEND_POINTS` points on each)."""
+    kp, kd = np.asarray(gains.stiffness), np.asarray(gains.damping)
+    out: dict[str, Any] = {}
+    for s, state in enumerate(STATES):
+        for j, name in enumerate(JOINTS):
+            joint = getattr(joints, name)
+            b, delay = float(joint.total_damping), joint.drive.delay * sample_period
+            p, d = float(kp[s, j]), float(kd[s, j])
+            passive = float(passivity_margin(p, d, b, sample_period, delay=delay)) - margin
+            out[f"passivity.{state}.{name}"] = {
+                "margin": passive,
+                "unit": "N m s/rad",
+                "ok": passive >= 0,
+                "required_margin": margin,
+            }
+            out[f"bound.{state}.{name}"] = {"margin": min(p, d), "ok": min(p, d) >= 0}
+            for k in human_stiffness:
+                m = stability_margins(
+                    p,
+                    d,
+                    float(joint.total_inertia),
+                    b,
+                    sample_period,
+                    human_stiffness=k,
+                    human_damping=human_damping,
+                    delay_samples=joint.drive.delay,
+                )
+                out[f"stability.{state}.{name}.kh_{k:g}"] = {
+                    "human_stiffness": k,
+                    "margin": 1.0 - m["spectral_radius"],
+                    "unit": "1 - |z|max",
+                    "ok": m["spectral_radius"] < 1.0,
+                    **m,
+                }
+    # Blends: early -> mid -> push-off -> swing -> (touchdown) -> early stance.
+    order = [0, 1, 2, 3, 0]
+    s = np.linspace(0.0, 1.0, BLEND_POINTS)[:, None]
+    path_kp = np.concatenate(
+        [(1 - s) * kp[a] + s * kp[b] for a, b in zip(order[:-1], order[1:], strict=True)]
+    )
+    path_kd = np.concatenate(
+        [(1 - s) * kd[a] + s * kd[b] for a, b in zip(order[:-1], order[1:], strict=True)]
+    )
+    radii = np.asarray(
+        jax.jit(_radii, static_argnums=(3, 4))(
+            jnp.asarray(path_kp),
+            jnp.asarray(path_kd),
+            joints,
+            sample_period,
+            tuple(human_stiffness),
+            human_damping,
+        )
+    )  # [points, joint, K_h]
+    for j, name in enumerate(JOINTS):
+        worst = float(np.max(radii[:, j]))
+        out[f"stability.blends.{name}"] = {
+            "margin": 1.0 - worst,
+            "unit": "1 - |z|max",
+            "ok": worst < 1.0,
+            "points": int(radii.shape[0]),
+        }
+    return out
+
+
+def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -> dict:
+    """The GAINS.json document (version 1) of a walking tuning: flat `gains` names
+    "STATE.JOINT.kp|kd|theta_d" with units, as `tune.gains_document`'s."""
+    from ._optimise import _jsonable
+
+    doc = {
+        "version": 1,
+        "controller": "walking_fsm",
+        "task": "walking",
+        "speed": result.speed,
+        "sample_rate": 1.0 / result.sample_period,
+        "gains": _named(result.gains),
+        "baseline": _named(result.table),
+        "start": _named(result.start),
+        "timing": {
+            n: {"value": float(getattr(result.gains, n)), "unit": "rad" if "angle" in n else "s"}
+            for n in (
+                "mid_stance_angle",
+                "push_off_angle",
+                "push_off_time",
+                "swing_time",
+                "touchdown_time",
+                "transition_time",
+            )
+        },
+        "constraints": result.constraints,
+        "baseline_constraints": result.table_constraints,
+        "performance": result.performance,
+        "baseline_performance": result.table_performance,
+        "start_performance": result.start_performance,
+        "optimiser": result.optimiser,
+    }
+    doc.update(extra or {})
+    return _jsonable(doc)
+
+
+def _named(gains: leg.WalkingGains) -> dict[str, dict[str, Any]]:
+    kp, kd = np.asarray(gains.stiffness), np.asarray(gains.damping)
+    theta = np.asarray(gains.equilibrium)
+    out = {}
+    for s, state in enumerate(STATES):
+        for j, name in enumerate(JOINTS):
+            out[f"{state}.{name}.kp"] = {"value": float(kp[s, j]), "unit": "N m/rad"}
+            out[f"{state}.{name}.kd"] = {"value": float(kd[s, j]), "unit": "N m s/rad"}
+            if s < 2:
+                out[f"{state}.{name}.theta_d"] = {"value": float(theta[s, j]), "unit": "rad"}
+    return out
+
+
+def gains_from_document(document: dict) -> leg.WalkingGains:
+    """The tuned `WalkingGains` back from a walking GAINS.json document."""
+    speed = float(document["speed"])
+    g = document["gains"]
+    kp = [[g[f"{s}.{j}.kp"]["value"] for j in JOINTS] for s in STATES]
+    kd = [[g[f"{s}.{j}.kd"]["value"] for j in JOINTS] for s in STATES]
+    theta = [[g[f"{s}.{j}.theta_d"]["value"] for j in JOINTS] for s in STATES[:2]]
+    timing = {n: v["value"] for n, v in document["timing"].items()}
+    return leg.table_gains(
+        speed,
+        stiffness=np.array(kp),
+        damping=np.array(kd),
+        equilibrium=np.array(theta),
+        **timing,
+    )
