@@ -109,8 +109,9 @@ class NumpyLogPosterior:
     """The same log-posterior in numpy and Python floats (Coulomb or viscous friction, open-loop
     playback, gravity): one theta per call, as emcee's default (non-vectorized) mode calls it."""
 
-    def __init__(self, posterior):
+    def __init__(self, posterior, *, vectorised: bool = False):
         param, model = posterior.param, posterior.residuals
+        self.vectorised = vectorised
         assert model.layout.friction in ("coulomb", "viscous")
         self.free, self.kinds = param.free, param.kinds
         self.scale, self.center, self.low, self.high = (
@@ -125,6 +126,7 @@ class NumpyLogPosterior:
             self.trials.append(
                 {
                     "torque": np.asarray(p.inputs.torque).tolist(),
+                    "torque_rows": np.asarray(p.inputs.torque),
                     "period": p.inputs.sample_period,
                     "start_position": np.asarray(p.start_position),
                     "start_velocity": np.asarray(p.start_velocity),
@@ -190,11 +192,36 @@ class NumpyLogPosterior:
             out.append(q)
             u = u - offset
             for _ in range(self.substeps):
-                p = inertia * w + h * (u - gravity * sin(q - angle))
+                # No sine where gravity does not act (the JAX joint drops the term too).
+                g = gravity * sin(q - angle) if gravity else 0.0
+                p = inertia * w + h * (u - g)
                 p = p - min(max(p, -slip), slip)
                 w = p / denominator
                 q = q + h * w
         out.append(q)
+        return out, w
+
+    def _segments(self, v, torque, q, w, period):
+        """Every segment of a trial at once, numpy arrays [segments]: positions at the start
+        of each tick [segments, ticks + 1], and each segment's last velocity [segments]."""
+        h = period / self.substeps
+        inertia, damping = v["inertia"], v["damping"]
+        slip = h * v.get("coulomb", 0.0)
+        offset, gravity, angle = v.get("offset", 0.0), v["_gravity"], v.get("gravity_angle", 0.0)
+        denominator = inertia + h * damping
+        torque = np.asarray(torque) - offset
+        out = np.empty(torque.shape)
+        for i in range(torque.shape[1] - 1):
+            out[:, i] = q
+            hu = h * torque[:, i]
+            for _ in range(self.substeps):
+                p = inertia * w + hu
+                if gravity:
+                    p = p - (h * gravity) * np.sin(q - angle)
+                p = p - np.minimum(np.maximum(p, -slip), slip)
+                w = p / denominator
+                q = q + h * w
+        out[:, -1] = q
         return out, w
 
     def __call__(self, theta) -> float:
@@ -221,14 +248,17 @@ class NumpyLogPosterior:
             offset = t["position_scale"] * zt[2 * s] if t["offset"] else 0.0
             v = likelihood_values
             v["_gravity"] = v.get("gravity", 0.0) if t["gravity"] else 0.0
-            rows, ends = [], []
-            for j in range(s):
-                row, end_velocity = self._segment(
-                    v, t["torque"][j], float(q0[j]), float(v0[j]), t["period"]
-                )
-                rows.append(row)
-                ends.append(end_velocity)
-            position = np.array(rows)
+            if self.vectorised:
+                position, ends = self._segments(v, t["torque_rows"], q0, v0, t["period"])
+            else:
+                rows, ends = [], []
+                for j in range(s):
+                    row, end_velocity = self._segment(
+                        v, t["torque"][j], float(q0[j]), float(v0[j]), t["period"]
+                    )
+                    rows.append(row)
+                    ends.append(end_velocity)
+                position = np.array(rows)
             r = ((position + offset - t["measured"]) * t["weight"])[t["mask"]] / math.exp(u[c])
             if self.family == "gaussian":
                 log_f = -0.5 * r**2 - 0.5 * math.log(2 * math.pi)
@@ -399,21 +429,10 @@ def main() -> None:
         flush=True,
     )
 
-    numpy_log_prob = NumpyLogPosterior(start.posterior)
-    check = start.initial[:4]
-    jax_values = start.log_prob(check)
-    numpy_values = np.array([numpy_log_prob(th) for th in check])
-    agreement = float(np.max(np.abs(numpy_values - jax_values) / np.abs(jax_values)))
-    print(f"numpy loop vs JAX log-posterior: max relative difference {agreement:.2e}", flush=True)
-
     chain, jax_wall = run_emcee(start, args.steps)
     ess = chain.ess[physical]
     per_step = jax_wall / args.steps
-    numpy_chain, numpy_per_step = run_numpy(start, numpy_log_prob, args.numpy_steps)
-    same = bool(np.allclose(numpy_chain, chain.chain[: args.numpy_steps], rtol=1e-8, atol=1e-10))
     jax_rate = float(ess.min()) / jax_wall
-    numpy_rate = float(ess.min()) / (numpy_per_step * args.steps)
-
     rows = [
         (
             "emcee + vectorized JAX (jit, vmap)",
@@ -424,18 +443,41 @@ def main() -> None:
             float(chain.tau[physical].max()),
             float(ess.min()),
             jax_rate,
-        ),
-        (
-            "emcee + numpy loop",
-            f"{walkers} walkers",
-            args.numpy_steps,
-            numpy_per_step * args.numpy_steps,
-            numpy_per_step,
-            float(chain.tau[physical].max()),
-            float(ess.min()) * args.numpy_steps / args.steps,
-            numpy_rate,
-        ),
+        )
     ]
+    # Two numpy competitors: a plain-float loop per segment, and a numpy loop over ticks with
+    # every segment of a trial in one array (they are independent given their starts); the
+    # faster one is the baseline.
+    numpy_rates, same = [], []
+    for label, vectorised in (
+        ("numpy loop, Python floats per segment", False),
+        ("numpy loop, segments as arrays", True),
+    ):
+        numpy_log_prob = NumpyLogPosterior(start.posterior, vectorised=vectorised)
+        check = start.initial[:4]
+        jax_values = start.log_prob(check)
+        numpy_values = np.array([numpy_log_prob(th) for th in check])
+        agreement = float(np.max(np.abs(numpy_values - jax_values) / np.abs(jax_values)))
+        print(f"{label} vs JAX log-posterior: max relative difference {agreement:.2e}", flush=True)
+        numpy_chain, numpy_per_step = run_numpy(start, numpy_log_prob, args.numpy_steps)
+        same.append(
+            bool(np.allclose(numpy_chain, chain.chain[: args.numpy_steps], rtol=1e-8, atol=1e-10))
+        )
+        numpy_rates.append(float(ess.min()) / (numpy_per_step * args.steps))
+        rows.append(
+            (
+                f"emcee + {label}",
+                f"{walkers} walkers",
+                args.numpy_steps,
+                numpy_per_step * args.numpy_steps,
+                numpy_per_step,
+                float(chain.tau[physical].max()),
+                float(ess.min()) * args.numpy_steps / args.steps,
+                numpy_rates[-1],
+            )
+        )
+    numpy_rate = max(numpy_rates)
+    same = all(same)
     for row in rows:
         print(f"{row[0]}: {row[3]:.1f} s, min ESS {row[6]:.0f}, {row[7]:.3g} per s", flush=True)
     nuts = None if args.skip_nuts else run_nuts(start, args.nuts_warmup, args.nuts_samples)
