@@ -57,6 +57,16 @@ def shard_padded(tree, mesh: Mesh | None = None):
     return shard_batch(padded, mesh), n
 
 
+def gather(array) -> np.ndarray:
+    """A (maybe sharded) array on the host, whole: across hosts (after
+    `jax.distributed.initialize()`) through `multihost_utils.process_allgather`."""
+    if getattr(array, "is_fully_addressable", True):
+        return np.asarray(array)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(array, tiled=True))
+
+
 @functools.partial(jax.jit, static_argnames=("substeps", "axes"))
 def _vmapped(joint, controller, inputs, substeps, axes):
     run = lambda j, c, i: simulate(j, c, i, substeps=substeps)

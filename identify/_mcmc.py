@@ -2,8 +2,9 @@
 
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
-`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`. The moves are emcee's differential-evolution mixture (DEMove 0.8,
-DESnookerMove 0.2, as emcee's documentation suggests for unimodal targets): on a correlated
+`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
+The moves are emcee's differential-evolution mixture (DEMove 0.8, DESnookerMove 0.2, as
+emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
 steps, 3 dimensions, 32 walkers), so a third of the steps for the same effective samples;
 `moves="stretch"` keeps emcee's default. Diagnostics follow emcee's documentation:
@@ -37,7 +38,7 @@ import numpy as np
 from jax.sharding import Mesh
 
 from diffsim import InputError
-from diffsim._batch import batch_mesh, shard_batch
+from diffsim._batch import batch_mesh, gather, shard_batch
 from diffsim._files import atomic_open
 
 from ._log_posterior import LogPosterior, batch_function
@@ -173,7 +174,7 @@ class _Sharded:
     mesh: Mesh
 
     def batched(self, thetas):
-        return self.posterior.batched(shard_batch(thetas, self.mesh))
+        return gather(self.posterior.batched(shard_batch(thetas, self.mesh)))
 
 
 # -- checkpoints --------------------------------------------------------------------------------

@@ -39,7 +39,7 @@ MCMC_AND_TUNING = textwrap.dedent(
     import jax, jax.numpy as jnp, numpy as np
     jax.config.update("jax_enable_x64", True)
     import diffsim as ds
-    from diffsim._batch import batch_mesh
+    from diffsim._batch import batch_mesh, shard_batch
     assert len(jax.devices()) == 4, jax.devices()
     ONE = batch_mesh(jax.devices()[:1])
 
@@ -59,7 +59,8 @@ MCMC_AND_TUNING = textwrap.dedent(
     single = _mcmc.sharded_log_prob(start.posterior, batch, ONE)
     thetas = start.initial + 1e-3 * np.random.default_rng(1).standard_normal(start.initial.shape)
     np.testing.assert_allclose(sharded(thetas), single(thetas), rtol=1e-12, atol=0)
-    on_mesh = _mcmc._Sharded(start.posterior, batch_mesh()).batched(jnp.asarray(thetas[:12]))
+    # What _mcmc._Sharded hands the jitted log-posterior: its walkers stay spread.
+    on_mesh = start.posterior.batched(shard_batch(jnp.asarray(thetas[:12]), batch_mesh()))
     assert len(on_mesh.sharding.device_set) == 4, on_mesh.sharding
     chains = [_mcmc.run_chain(f, start.initial, names=start.coordinates, steps=40, seed=2,
                               say=lambda m: None) for f in (sharded, single)]
@@ -85,8 +86,9 @@ MCMC_AND_TUNING = textwrap.dedent(
     p4, p1 = problem(batch_mesh()), problem(ONE)
     assert len(jax.tree.leaves(p4.joints)[0].sharding.device_set) == 4
     assert jax.tree.leaves(p4.joints)[0].shape[0] == 12 and float(jnp.sum(p4.weights)) == 10
-    f4, f1 = (jax.jit(jax.value_and_grad(_objective(p, opts))) for p in (p4, p1))
-    (v4, g4), (v1, g1) = f4(x), f1(x)
+    # The problem is an argument, never a closed-over constant (as across hosts it must be).
+    value_and_grad = jax.jit(lambda x, p: jax.value_and_grad(_objective(p, opts))(x))
+    (v4, g4), (v1, g1) = value_and_grad(x, p4), value_and_grad(x, p1)
     np.testing.assert_allclose(float(v4), float(v1), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(g4), np.asarray(g1), rtol=1e-12)
     # The padded, weighted mean is the plain mean over the 10 samples.

@@ -35,7 +35,7 @@ from jax.sharding import Mesh
 from jaxtyping import Array, Float
 
 import diffsim
-from diffsim._batch import batch_mesh, shard_batch, shard_padded
+from diffsim._batch import batch_mesh, gather, shard_batch, shard_padded
 
 from . import _objectives as O
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
@@ -538,7 +538,7 @@ def _robust_check(joints, structure, task, gains, margin, human_stiffness, human
     delay_samples = joints.drive.delay
     spread, _ = _spread(joints, True, batch_mesh() if mesh is None else mesh)
     n = int(np.shape(joints.total_damping)[0])
-    terms = {k: np.asarray(v)[:n] for k, v in _batch_terms(structure, gains, spread, task).items()}
+    terms = {k: gather(v)[:n] for k, v in _batch_terms(structure, gains, spread, task).items()}
     b = np.asarray(joints.total_damping)
     ok = {
         "passivity": np.asarray(
@@ -546,7 +546,7 @@ def _robust_check(joints, structure, task, gains, margin, human_stiffness, human
         )
         >= margin
     }
-    radii = np.asarray(
+    radii = gather(
         _jit_radii(
             gains["kp"],
             gains["kd"],
