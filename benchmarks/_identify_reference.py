@@ -100,8 +100,8 @@ def fit_scipy(
     start: Mapping[str, float],
     *,
     substeps: int,
-    ftol: float = 1e-6,
-    xtol: float = 1e-6,
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
     max_nfev: int | None = None,
 ) -> EngineFit:
     """`least_squares` with '2-point' Jacobians from `start` (see the module docstring)."""
@@ -148,6 +148,116 @@ def fit_scipy(
         values, initial, time.perf_counter() - started,
         int(result.nfev + result.njev * len(result.x)), int(result.njev), result.message, fitted,
     )  # fmt: skip
+
+
+def fit_scipy_shooting(
+    trials: Sequence[TrialData],
+    start: Mapping[str, float],
+    *,
+    substeps: int,
+    segment_ticks: int = 500,
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
+    max_nfev: int | None = None,
+) -> EngineFit:
+    """`least_squares` on diffsim's multiple-shooting problem: each trial cut into segments of
+    `segment_ticks` ticks, every segment's initial position and velocity fitted (started at the
+    Savitzky-Golay states, as diffsim's), continuity gaps weighted as diffsim's (10 / noise
+    and 10 min(segment, 0.1 s) / noise). '2-point' differences with `jac_sparsity` (a segment's
+    start touches only its rows and one gap), so scipy groups the start columns and a
+    Jacobian costs about 12 residual evaluations, not 113; trust-region steps by LSMR."""
+    from scipy.optimize import least_squares
+    from scipy.optimize._numdiff import group_columns
+
+    from identify._data import local_states
+
+    started = time.perf_counter()
+    p = len(FITTED)
+    scale = np.array([1.0 if n in _SIGNED else float(start[n]) for n in FITTED])
+    x0 = [0.0 if n in _SIGNED else 1.0 for n in FITTED]
+    low = [-np.inf if n in _SIGNED else (1e-6 if n in _POSITIVE else 0.0) for n in FITTED]
+    layout = []  # per trial: (first column, segment starts, noise)
+    for t in trials:
+        q, dq = local_states(t.position, t.sample_period)
+        firsts = np.arange(0, len(t) - 1, segment_ticks)
+        layout.append((len(x0), firsts, noise_scale(t.position, t.sample_period)))
+        x0 += [*q[firsts], *dq[firsts]]
+    low += [-np.inf] * (len(x0) - p)
+
+    def segments(values, t, x, base, firsts):
+        s = len(firsts)
+        for k, first in enumerate(firsts):
+            last = min(first + segment_ticks, len(t) - 1)
+            torque = _torque(t)[first : last + 1]
+            piece = dataclasses.replace(t, torque=torque, position=t.position[first : last + 1])
+            params = {n: float(values.get(n, 0.0)) for n in _numpy_reference.PARAMETERS}
+            if t.gravity:
+                params.update(gravity=values["gravity"], gravity_angle=values["gravity_angle"])
+            out = _numpy_reference.simulate(
+                params, 0.0, 0.0, torque, sample_period=t.sample_period, substeps=substeps,
+                initial_position=float(x[base + k]), initial_velocity=float(x[base + s + k]),
+            )  # fmt: skip
+            yield k, piece, out
+
+    def residuals(x):
+        values = dict(zip(FITTED, (np.asarray(x[:p]) * scale).tolist(), strict=True))
+        rows = []
+        for t, (base, firsts, noise) in zip(trials, layout, strict=True):
+            s, duration = len(firsts), segment_ticks * t.sample_period
+            errors, gaps = [], []
+            try:
+                for k, piece, out in segments(values, t, x, base, firsts):
+                    q = out["position"]
+                    keep = slice(0, None) if k == s - 1 else slice(0, -1)  # shared sample once
+                    errors.append((q[keep] - piece.position[keep]) / noise)
+                    if k < s - 1:
+                        gaps += [
+                            (q[-1] - x[base + k + 1]) * 10 / noise,
+                            (out["velocity"][-1] - x[base + s + k + 1])
+                            * 10 * min(duration, 0.1) / noise,
+                        ]  # fmt: skip
+                r = np.concatenate(errors + [np.array(gaps)])
+            except (OverflowError, ValueError):
+                r = np.full(len(t) + 2 * (s - 1), _DIVERGED)
+            rows.append(np.where(np.isfinite(r), r, _DIVERGED))
+        return np.concatenate(rows)
+
+    sparsity = _shooting_sparsity(trials, layout, p, len(x0), segment_ticks)
+    result = least_squares(
+        residuals, np.array(x0), jac="2-point", jac_sparsity=sparsity, tr_solver="lsmr",
+        bounds=(np.array(low), np.inf), method="trf", x_scale="jac", ftol=ftol, xtol=xtol,
+        max_nfev=max_nfev,
+    )  # fmt: skip
+    values = dict(zip(FITTED, (result.x[:p] * scale).tolist(), strict=True))
+    initial = [(float(result.x[b]), float(result.x[b + len(f)])) for b, f, _ in layout]
+    groups = int(group_columns(sparsity).max()) + 1  # residual evaluations per Jacobian
+    return EngineFit(
+        values, initial, time.perf_counter() - started, int(result.nfev + result.njev * groups),
+        int(result.njev), result.message, FITTED + ("each segment's initial state",),
+    )  # fmt: skip
+
+
+def _shooting_sparsity(trials, layout, p, n, segment_ticks):
+    """Which residual rows each column can move: physical columns all; a segment's start its
+    own samples and the gaps on either side of it."""
+    import scipy.sparse
+
+    rows = []
+    for t, (base, firsts, _) in zip(trials, layout, strict=True):
+        s = len(firsts)
+        block = np.zeros((len(t) + 2 * (s - 1), n), dtype=bool)
+        block[:, :p] = True
+        for k, first in enumerate(firsts):
+            last = min(first + segment_ticks, len(t) - 1)
+            stop = last + 1 if k == s - 1 else last
+            for column in (base + k, base + s + k):
+                block[first:stop, column] = True
+                if k < s - 1:
+                    block[len(t) + 2 * k : len(t) + 2 * k + 2, column] = True
+                if k > 0:
+                    block[len(t) + 2 * (k - 1) : len(t) + 2 * k, column] = True
+        rows.append(block)
+    return scipy.sparse.csr_matrix(np.concatenate(rows))
 
 
 # -- mujoco.sysid ------------------------------------------------------------------------------

@@ -126,18 +126,20 @@ def run_cli(rec: diffsim.Recording, directory: Path) -> float:
 
 
 def _diffsim_row(name, result, first, second, stamps, data, substeps, start) -> dict:
+    """`stamps`: the timed call's Levenberg-Marquardt iterations (every solve of the call:
+    identify may restart its solve, and its `optimiser.iterations` counts only the last)."""
     values = result.values
     initial = [(r["initial_position"], r["initial_velocity"]) for r in result.chosen.trials]
-    iterations = int(result.chosen.optimiser["iterations"])
     return {
         "engine": name,
         "start": start,
         "fitted": list(result.chosen.names) + ["each 0.5 s segment's initial state"],
         "wall_incl": first,
         "wall_excl": second,
-        "iterations": iterations,
-        "evaluations": iterations + 1,  # each LM iteration: one forward-mode linearisation
-        "first_iteration_at": stamps[0] if stamps else None,
+        "iterations": len(stamps),
+        "evaluations": len(stamps),  # each LM iteration: one forward-mode linearisation
+        "last_solve_iterations": int(result.chosen.optimiser["iterations"]),
+        "restarts": len(result.chosen.optimiser.get("restarts", ())),
         "status": result.chosen.optimiser["status"],
         "values": dict(values),
         "errors": ref.relative_errors(values, TRUTH),
@@ -203,7 +205,14 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--start-factor", type=float, default=2.0, help="start = factor x truth")
     p.add_argument("--skip", action="append", default=[], choices=["scipy", "mujoco", "cli", "ee"],
                    help="leave an engine out (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--scipy-shooting", action="store_true",
+        help="also scipy on diffsim's multiple-shooting problem (sparse differences; slow)",
+    )  # fmt: skip
     p.add_argument("--scipy-max-nfev", type=int, help="cap scipy's residual evaluations")
+    p.add_argument(
+        "--scipy-tol", type=float, default=1e-8, help="scipy's ftol and xtol (its default)"
+    )
     p.add_argument("--json", type=Path, help="write the rows here")
     return p.parse_args(argv)
 
@@ -225,14 +234,15 @@ def main(argv=None) -> list[dict]:
     rows = []
 
     first, t1, stamps = run_diffsim(rec.trials, start, args.substeps)
-    second, t2, _ = run_diffsim(rec.trials, start, args.substeps)
-    rows.append(_diffsim_row("diffsim", second, t1, t2, stamps, data, args.substeps, label))
+    second, t2, stamps2 = run_diffsim(rec.trials, start, args.substeps)
+    rows.append(_diffsim_row("diffsim", second, t1, t2, stamps2, data, args.substeps, label))
+    rows[-1]["first_iteration_at"] = stamps[0] if stamps else None  # compile, roughly
     print(f"diffsim: {t1:.2f} s first call, {t2:.2f} s second; first LM iteration "
           f"{stamps[0]:.2f} s into the first call, {len(stamps)} iterations", flush=True)  # fmt: skip
     if "ee" not in args.skip:
-        own, t3, _ = run_diffsim(rec.trials, None, args.substeps)
+        own, t3, stamps3 = run_diffsim(rec.trials, None, args.substeps)
         rows.append(
-            _diffsim_row("diffsim", own, None, t3, [], data, args.substeps, "equation error")
+            _diffsim_row("diffsim", own, None, t3, stamps3, data, args.substeps, "equation error")
         )
         rows[-1]["wall_incl"] = t3
         rows[-1]["wall_excl"] = None
@@ -244,10 +254,21 @@ def main(argv=None) -> list[dict]:
                      "errors": {}, "rmse": None})  # fmt: skip
         print(f"diffsim identify CLI end to end: {seconds:.2f} s", flush=True)
     if "scipy" not in args.skip:
-        fit = ref.fit_scipy(data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev)
+        fit = ref.fit_scipy(
+            data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev,
+            ftol=args.scipy_tol, xtol=args.scipy_tol,
+        )  # fmt: skip
         rows.append(_engine_row("scipy least_squares (numpy loop)", fit,
                                 ref.replay_rmse(fit.values, data, args.substeps, fit.initial)))  # fmt: skip
         print(f"scipy: {fit.wall_time:.2f} s, {fit.status}", flush=True)
+    if args.scipy_shooting:
+        fit = ref.fit_scipy_shooting(
+            data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev,
+            ftol=args.scipy_tol, xtol=args.scipy_tol,
+        )  # fmt: skip
+        rows.append(_engine_row("scipy least_squares, multiple shooting", fit,
+                                ref.replay_rmse(fit.values, data, args.substeps, fit.initial)))  # fmt: skip
+        print(f"scipy (multiple shooting): {fit.wall_time:.2f} s, {fit.status}", flush=True)
     if "mujoco" not in args.skip:
         fit, _ = ref.fit_mujoco(data, start, substeps=args.substeps)
         rows.append(_engine_row("mujoco.sysid (MJCF hinge)", fit,
