@@ -150,6 +150,7 @@ def test_cli_walking_bad_speed_is_an_input_error(tmp_path, capsys):
     assert "Table V" in capsys.readouterr().err and not out.exists()
 
 
+@pytest.mark.slow  # 154 s on the loaded 2 cores (three MJX compiles), ~50 s quiet?
 def test_cli_walking_tunes_end_to_end(tmp_path, capsys):
     """A short walk (0.3 stride: heel strike to mid-stance) and two iterations: the error
     falls below the passive start's (over so short a walk not below the table gains', whose

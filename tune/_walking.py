@@ -29,9 +29,11 @@ the 1.1 m/s table gains over one stride: d loss / d K_p (early-stance knee) by r
 1.2e-3 (1), 1.0e-4 (10). So the gradient used is a central difference over a step that
 spans many kinks (`step`, a fraction of each parameter's box: the slope of the loss
 smoothed over that width), computed as one vmapped batch of 2 x 20 walks and given to JAX
-as the loss's `custom_vjp`. jaxopt's `ProjectedGradient` (no momentum, backtracking on the
-loss itself) takes the steps; the best point visited is returned, so the tuned loss is never
-above the start's.
+as the objective's `custom_vjp`. jaxopt's `ProjectedGradient` (no momentum, backtracking on the
+loss itself) takes the steps, run eagerly around two compiled functions (one walk, and the
+batch); a step that raises the loss (jaxopt accepts one when its line search runs out, and
+resets the step size) is refused and the step halved, so the tuned loss is never above the
+start's. Each iteration: 40 walks for the gradient, up to `maxls` + 2 single walks.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ STATES = leg.STATES[:4]  # rows of WalkingGains.stiffness / damping
 JOINTS = ("knee", "ankle")
 EQUILIBRIUM_RANGE = 0.2  # rad: theta_d may move this far from the table's
 BLEND_POINTS = 11  # points checked along each spline blend between two states
+MAX_REJECTED = 6  # consecutive refused steps that end the solve
 
 
 @dataclasses.dataclass(frozen=True)
@@ -325,38 +328,50 @@ def tune_walking(
     def value(x):
         return single(x) / scale + penalty_and_grad(x)[0]
 
+    cache: dict[bytes, np.ndarray] = {}  # a rejected step asks again at the same x
+
     def gradient(x):
-        fd = central_difference_gradient(batch, x, step, space.lower, space.upper)
-        return fd / scale + np.asarray(penalty_and_grad(jnp.asarray(x))[1])
+        key = np.asarray(x).tobytes()
+        if key not in cache:
+            fd = central_difference_gradient(batch, x, step, space.lower, space.upper)
+            cache.clear()
+            cache[key] = fd / scale + np.asarray(penalty_and_grad(jnp.asarray(x))[1])
+        return cache[key]
 
     project = jax.jit(space.project)
     solver = jaxopt.ProjectedGradient(
         fun=_with_gradient(value, gradient),
         projection=lambda x, _: project(x),
         has_aux=True,
-        acceleration=False,  # monotone steps on a kinked loss
+        acceleration=False,
         maxls=maxls,
         maxiter=maxiter,
         tol=1e-6,
         jit=False,
     )
     x, state = jnp.asarray(x0), solver.init_state(jnp.asarray(x0), hyperparams_proj=None)
-    visited, history, converged = [], [], False
+    current = float(value(x))
+    history, rejected, streak, converged = [current * scale], 0, 0, False
     for k in range(maxiter):
-        x_next, state = solver.update(x, state, hyperparams_proj=None)
-        loss_value = float(state.aux) * scale  # the walk's RMS error at x, before this step
-        visited.append((loss_value, np.asarray(x)))
-        history.append(loss_value)
-        if progress is not None:
-            progress(k, loss_value)
-        x = x_next
-        if not float(state.error) > solver.tol:  # the projected gradient step is ~0
+        x_next, next_state = solver.update(x, state, hyperparams_proj=None)
+        if not float(next_state.error) > solver.tol:  # the projected gradient step is ~0
             converged = True
             break
-    final = float(single(x))
-    visited.append((final, np.asarray(x)))
-    history.append(final)
-    best_value, best = min(visited, key=lambda pair: pair[0] if math.isfinite(pair[0]) else 1e300)
+        # Monotone: jaxopt accepts a step when its line search runs out; on this kinked
+        # loss such steps (and its step-size resets) jump uphill, so they are refused and
+        # the step halved.
+        trial_value = float(value(x_next))
+        if trial_value <= current:
+            x, state, current, streak = x_next, next_state, trial_value, 0
+        else:
+            rejected, streak = rejected + 1, streak + 1
+            state = next_state._replace(stepsize=0.5 * jnp.minimum(state.stepsize, 1.0))
+        history.append(current * scale)
+        if progress is not None:
+            progress(k, current * scale)
+        if streak >= MAX_REJECTED or float(state.stepsize) < 1e-6:
+            break
+    best = np.asarray(x)
     tuned = space.gains(jnp.asarray(best))
     start_gains = space.gains(jnp.asarray(x0))
 
@@ -380,17 +395,17 @@ def tune_walking(
             "method": "jaxopt.ProjectedGradient (no momentum, backtracking), central-difference"
             " gradient",
             "iterations": len(history) - 1,
-            "walks_at_most": (len(history) - 1) * (2 * 20 + maxls + 1),
+            "rejected_steps": rejected,
+            "walks_at_most": (len(history) - 1) * (2 * 20 + maxls + 2),
             "maxiter": maxiter,
             "step": step,
-            "best_iteration": int(np.argmin([v if math.isfinite(v) else 1e300 for v in history])),
             "history": history,
             "margin": margin,
             "strides": strides,
             "settle": settle,
             "wall_time": time.perf_counter() - wall,
             "scaled_coordinates": best.tolist(),
-            "best_objective": best_value,
+            "objective": current * scale,
             "converged": converged,
             "gradient_mapping_error": float(state.error),
         },
