@@ -129,7 +129,7 @@ def test_acceptance_every_seed_within_3_percent_and_stribeck_velocity_within_15(
     reason="not met: the intervals cover 40 % (worst |error| / std 3-9). Every seed's "
     "stribeck_velocity comes out high (+0.0 to +1.9 %, mean +0.9 %; std 0.24 %) and coulomb low: "
     "a bias of the estimator (there with white noise alone, gone without noise; the fit at the "
-    "truth is worse by chi^2 400), not an optimiser stop and not a too-narrow covariance",
+    "truth is worse by chi^2 400, so no optimiser stop), and a scatter over seeds 2.5 times the std",
     strict=False,
 )
 def test_acceptance_95_percent_intervals_cover_the_truth_in_85_percent_of_cases(sweep):
