@@ -2,9 +2,12 @@
 batch of `simulate_batch`, the MCMC walkers, and the samples of posterior-robust tuning."""
 
 import os
+import socket
 import subprocess
 import sys
 import textwrap
+
+import pytest
 
 SCRIPT = textwrap.dedent(
     """
@@ -123,3 +126,36 @@ def test_sharded_simulation_equals_single_device():
 
 def test_sharded_walkers_and_robust_tuning_equal_single_device():
     _run_on_4_devices(MCMC_AND_TUNING)
+
+
+@pytest.mark.slow  # two processes fit and compile the same (minutes on a shared machine)
+def test_two_hosts_shard_like_one_device():
+    """The same script as two processes of 2 devices each under `jax.distributed` (gloo on
+    localhost): the mesh spans both, results are gathered across them, and equal one device."""
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    script = MCMC_AND_TUNING.replace(
+        'jax.config.update("jax_enable_x64", True)\n',
+        'jax.config.update("jax_enable_x64", True)\nimport sys\n'
+        f'jax.distributed.initialize("localhost:{port}", num_processes=2, '
+        "process_id=int(sys.argv[1]))\n",
+        1,
+    ).replace("batch_mesh(jax.devices()[:1])", "batch_mesh(jax.local_devices()[:1])")
+    env = dict(
+        os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu"
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(i)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    for proc in procs:
+        out, err = proc.communicate(timeout=1800)
+        assert proc.returncode == 0, err[-3000:]
+        assert out.strip().endswith("OK")

@@ -15,7 +15,14 @@ checked afterwards with the exact root test and a fresh simulation.
 With parameter samples (a posterior) the objective is the mean over the samples (`vmap`),
 the passivity constraint uses the (1 - fraction) quantile of the damping, so it holds for at
 least `fraction` of the samples, and the verification reports, per constraint, the
-fraction of samples that satisfy it and which did not.
+fraction of samples that satisfy it and which did not. The samples are laid along a 1-D
+device mesh (padded to a multiple of the devices with rows that weigh zero), so each device
+simulates its share.
+
+The solver's loop is jaxopt's `run` loop cut into jitted stretches of one compiled body; between
+stretches, every `checkpoint_every` iterations, the iterate and the solver state are written
+atomically (`tune._checkpoint`), and `resume=True` continues from them with the iterates an
+uninterrupted run takes, bit for bit.
 """
 
 from __future__ import annotations
