@@ -505,7 +505,7 @@ def main() -> None:
     for name, ensemble, steps, wall, step, tau, e, rate in rows:
         print(
             f"| {name} | {ensemble} | {steps} | {wall:.1f} | {step:.3g} | {tau:.1f} | "
-            f"{e:.0f} | {rate:.3g} | {rate / numpy_rate:.0f}x |"
+            f"{e:.0f} | {rate:.3g} | {rate / numpy_rate:.2g}x |"
         )
     print()
     print(

@@ -30,8 +30,8 @@ far too sharp. With `adjust` = C the likelihood is evaluated at x* + C (x - x*) 
 Cooley and Davison 2012, the curvature adjustment of a misspecified likelihood): with
 C = A^1/2 B^-1/2, A the Gauss-Newton and B the HAC covariance of x at the optimum, the
 posterior covariance of x becomes B in the Gaussian approximation, so the intervals agree with
-the least-squares fit's robust ones; for white residuals B = A and C = I. The prior is
-evaluated at x itself.
+the least-squares fit's robust ones; for white residuals B = A and C = I (B is floored at A:
+the adjustment only widens). The prior is evaluated at x itself.
 """
 
 from __future__ import annotations
@@ -304,11 +304,19 @@ def nuisance_profile(posterior: LogPosterior, theta: np.ndarray) -> np.ndarray:
 
 def curvature_adjustment(plain: np.ndarray, robust: np.ndarray) -> np.ndarray:
     """C = A^1/2 B^-1/2 [free, free]: the likelihood at x* + C (x - x*) has covariance
-    C^-1 A C^-T = B where it had A (A: Gauss-Newton, B: robust covariance, same coordinates)."""
+    C^-1 A C^-T = B where it had A (A: Gauss-Newton, B: robust covariance, same coordinates).
+
+    B is first floored at A in every direction (the eigenvalues of A^-1/2 B A^-1/2 at 1):
+    autocorrelation widens intervals; a robust estimate below the white-noise one is the
+    estimator's noise (on white synthetic data the HAC comes out 20-40 % narrower), not
+    information, so the adjustment only ever widens."""
 
     def root(cov, power):
         w, v = np.linalg.eigh(0.5 * (cov + cov.T))
         w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-300))
         return (v * w**power) @ v.T
 
-    return root(plain, 0.5) @ root(robust, -0.5)
+    half, inverse_half = root(plain, 0.5), root(plain, -0.5)
+    w, v = np.linalg.eigh(inverse_half @ robust @ inverse_half)
+    floored = half @ ((v * np.maximum(w, 1.0)) @ v.T) @ half
+    return half @ root(floored, -0.5)
