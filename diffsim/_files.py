@@ -8,14 +8,20 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import glob
 import json
 import os
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
 from ._errors import InputError
+
+# A temporary sibling untouched this long belongs to a writer that was killed (SIGKILL leaves no
+# chance to unlink it), not to one still writing: checkpoints are rewritten every few seconds.
+_STALE_S = 60.0
 
 # OS errors that mean "this output cannot be written here": said in one line, not a traceback.
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
@@ -61,6 +67,16 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False
         if isinstance(e, OSError) and e.errno in _WRITE_ERRNOS:
             raise InputError(f"cannot write: {e.strerror}", path=path) from None
         raise
+    _remove_stale_temporaries(path)
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove what killed writers of `path` left behind, once a write of it has succeeded."""
+    now = time.time()
+    for leftover in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        with contextlib.suppress(OSError):  # another process may be removing it too
+            if now - leftover.stat().st_mtime > _STALE_S:
+                leftover.unlink()
 
 
 def write_json(path: str | os.PathLike, document: Any, *, force: bool = False) -> None:

@@ -13,6 +13,7 @@ import errno
 import json
 import os
 import shlex
+import time
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ import pytest
 from diffsim import _trials
 from diffsim._cli import main
 from diffsim._errors import SimulationError
+from diffsim._files import write_json
 from diffsim._mcap import write_recording
 from diffsim._model import load_model
 from diffsim._recording import Channel, Recording, Trial
@@ -185,3 +187,18 @@ def test_a_failed_write_leaves_nothing_and_the_old_output(
     assert [p.name for p in out.iterdir()] == (["a.csv"] if force else [])
     if force:
         assert target.read_text() == "the old export\n"
+
+
+def test_a_write_removes_what_a_killed_writer_left_but_not_a_live_one(tmp_path):
+    target = tmp_path / "gains.json"
+    killed = tmp_path / ".gains.json.abc123.tmp"  # SIGKILL between mkstemp and rename
+    live = tmp_path / ".gains.json.def456.tmp"  # another writer, mid-write right now
+    other = tmp_path / ".model.json.ghi789.tmp"  # a different output's
+    for leftover in (killed, live, other):
+        leftover.write_text("{")
+    an_hour_ago = time.time() - 3600
+    for old in (killed, other):
+        os.utime(old, (an_hour_ago, an_hour_ago))
+    write_json(target, {"kp": 1.0})
+    assert json.loads(target.read_text()) == {"kp": 1.0}
+    assert not killed.exists() and live.exists() and other.exists()
