@@ -21,7 +21,9 @@ Every engine starts from the same guess, every parameter `--start-factor` (2) ti
   b.mcap --friction stribeck`, equation-error start, compile and imports included), are
   reported beside it.
 - scipy and mujoco.sysid: see `_identify_reference` (what each fits, how MuJoCo's parameters
-  map to diffsim's).
+  map to diffsim's). `--scipy-shooting` adds scipy on diffsim's own multiple-shooting problem
+  (sparse finite differences; slow). mujoco.sysid needs mujoco's extras
+  (`pip install 'mujoco[sysid]'`: colorama, plotly, pyyaml, tabulate, imageio).
 
 "replay RMSE": every trial simulated whole (single shooting) from the engine's initial states
 with its estimates, in the numpy loop (diffsim, scipy) or MuJoCo (sysid), against the measured
