@@ -11,7 +11,10 @@ The pipeline, per friction model:
 3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
    physical units by the chain rule of the transforms, gives standard deviations, 95 %
    intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it;
-4. with `friction="auto"` every model is fitted and the least BIC chosen (`_selection`).
+4. with `friction="auto"` every model is fitted and the least BIC chosen (`_selection`);
+5. with `bootstrap=B`, the chosen model's intervals come from a residual bootstrap
+   (`_bootstrap`: B synthetic data sets refitted by the same estimator), which holds where
+   the linearisation of step 3 does not (stick-slip fits); the covariances are kept.
 
 Chirps (open-loop trials with a torque) also get a frequency-response fit, reported alongside.
 `validate` trials are simulated with the identified parameters (only their initial states
@@ -35,7 +38,7 @@ from diffsim import InputError, Trial
 from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
-from . import _covariance, _metrics, _multistart, _selection
+from . import _bootstrap, _covariance, _metrics, _multistart, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._equation_error import default_cutoff, equation_error, speed_noise
@@ -83,6 +86,10 @@ class ModelFit:
     # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
     covariance_robust: np.ndarray | None = None
     uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
+    # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
+    x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
+    # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.
+    bootstrap: dict[str, dict] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,6 +152,8 @@ def identify(
     tolerance: float = 1e-2,
     window: tuple[float | None, float | None] | None = None,
     restarts: bool = True,
+    bootstrap: int = 0,
+    seed: int = 0,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -166,6 +175,10 @@ def identify(
             this many of its standard deviations (or lowers the cost by < 1e-6 of it).
         restarts: restart the solver along `stribeck_velocity` (a washboard-shaped cost) until
             no restart lowers the cost (`_multistart`); False keeps the first optimum.
+        bootstrap: B > 0 replaces the chosen model's std and ci95 by those of a residual
+            bootstrap of B refits (`_bootstrap`; some 5 fits' time per 8 refits, restarts
+            included), and reports its bias estimate; 0 keeps the HAC intervals.
+        seed: of the bootstrap's resampling.
 
     Returns:
         The chosen model, every fitted model, metrics and warnings.
@@ -176,6 +189,10 @@ def identify(
     say = progress or (lambda stage: None)
     if not jnp.zeros(()).dtype == jnp.float64:
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
+        raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+    if bootstrap == 1:
+        raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
     if friction not in MODELS + ("auto",):
         raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
     check_physical(dict(fix or {}), dict(bounds or {}))
@@ -202,6 +219,9 @@ def identify(
             model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
         )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    if bootstrap:
+        chosen = _bootstrapped(chosen, data, bootstrap, seed, options, say)
+        fits[chosen.friction] = chosen
     validation = []
     for t in held_out:
         say(f"validating on {t.name}")
@@ -370,7 +390,33 @@ def _fit_model(model, data, joint, fix, bounds, options, nested=None) -> ModelFi
         restarts += log
     summary = _summarise(model, param, problems, layout, fit, data, start, fixed)
     summary.optimiser["restarts"] = restarts
-    return summary
+    return dataclasses.replace(summary, x0=x0)
+
+
+def _bootstrapped(fit: ModelFit, data, replicates: int, seed: int, options: _Options, say):
+    """`fit` with std and intervals from a residual bootstrap of `replicates` refits."""
+    problem = fit.problem
+    say(f"bootstrap: 0/{replicates} refits")
+    result = _bootstrap.bootstrap(
+        problem.x, problem.param, problem.problems, problem.layout, data, replicates=replicates,
+        block_lengths=[max(1, b) for b in fit.uncertainty["bandwidth"].values()], seed=seed,
+        start=fit.x0, rtol=_FTOL, atol=options.tolerance, max_steps=options.max_steps,
+        restarts=options.restarts,
+        progress=lambda done, total: say(f"bootstrap: {done}/{total} refits"),
+    )  # fmt: skip
+    summary = result.summary()
+    std = dict(fit.std) | {n: s["std"] for n, s in summary.items()}
+    uncertainty = dict(fit.uncertainty, estimator="bootstrap", std="bootstrap")
+    uncertainty["bootstrap"] = result.document()
+    warnings = list(fit.warnings)
+    if result.failed or result.unconverged:
+        warnings.append(
+            f"bootstrap: {result.failed} of {replicates} refits diverged (left out) and "
+            f"{result.unconverged} stopped at the iteration limit (kept)"
+        )
+    return dataclasses.replace(
+        fit, std=std, bootstrap=summary, uncertainty=uncertainty, warnings=warnings
+    )
 
 
 def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: list[str]):
@@ -383,6 +429,7 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
     robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
     safe = np.where(d != 0, d, 1.0)
     method = {
+        "estimator": "hac",
         "std": "covariance_robust",
         "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
         "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
@@ -509,6 +556,9 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
             "std": std,
             "ci95": [value - Z95 * std, value + Z95 * std],
         }
+        if fit.bootstrap and name in fit.bootstrap:
+            entry["bootstrap"] = dict(fit.bootstrap[name])
+            entry["ci95"] = list(fit.bootstrap[name]["ci95"])
         if name in fit.fixed:
             entry["fixed"] = True
         parameters[name] = entry

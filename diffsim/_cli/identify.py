@@ -39,6 +39,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="knee",
         help="the leg joint a walking recording's swings identify (default knee)",
     )
+    parser.add_argument(
+        "--bootstrap",
+        type=int,
+        default=0,
+        metavar="B",
+        help="intervals from a residual (moving-block) bootstrap of B refits instead of the "
+        "HAC covariance (honest for stick-slip fits; B of 100+ for the 95 %% quantiles); "
+        "--seed seeds it",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
     mcmc = parser.add_argument_group("posterior by MCMC (emcee, from the least-squares optimum)")
@@ -54,7 +63,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="chain length, or 'auto': until 50 autocorrelation times",
     )
-    mcmc.add_argument("--seed", type=int, default=0, metavar="S", help="walkers' start and moves")
+    mcmc.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="walkers' start and moves, and the bootstrap's resampling",
+    )
     mcmc.add_argument(
         "--priors", metavar="PRIORS.toml", help="override the default priors and the likelihood"
     )
@@ -125,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
             validate=validate,
             window=window,
             progress=lambda stage: status.update(stage),
+            bootstrap=args.bootstrap,
+            seed=args.seed,
         )
     document = result_document(result)
     if request is not None:
