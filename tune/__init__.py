@@ -37,3 +37,12 @@ from ._stability import margins as margins
 from ._stability import spectral_radius as spectral_radius
 from ._stability import stability_limit as stability_limit
 from ._stability import stability_region as stability_region
+
+
+def __getattr__(name: str):
+    # Walking tuning pulls in MuJoCo MJX and the leg (about a second): only when asked for.
+    if name in ("tune_walking", "WalkingTuned"):
+        from . import _walking
+
+        return getattr(_walking, name)
+    raise AttributeError(f"module 'tune' has no attribute {name!r}")
