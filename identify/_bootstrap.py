@@ -107,7 +107,7 @@ class BootstrapResult:
     def document(self) -> dict:
         """What MODEL.json's `uncertainty.bootstrap` says of the resampling."""
         return {
-            "method": "residual moving-block bootstrap, refits from the optimum; basic "
+            "method": "residual moving-block bootstrap, refits from the main fit's start with its restarts; basic "
             "interval 2 theta_hat - q(theta*) in the unconstrained coordinates",
             "replicates": int(self.replicates.shape[0]),
             "failed": self.failed,
@@ -319,6 +319,9 @@ def bootstrap(
     rng = np.random.default_rng(seed)
     errors = residuals(x, param, problems, layout)
     truth = simulated(x, param, problems, layout, data)
+    for i, y in enumerate(truth):
+        if not np.all(np.isfinite(y)):  # diverged simulated whole: keep the shooting segments
+            truth[i] = np.asarray(data[i].position) - errors[i]
     m = sum(e.size for e in errors)
     scale = math.sqrt(m / max(m - x.size, 1))
     sets = [

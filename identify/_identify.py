@@ -154,6 +154,7 @@ def identify(
     restarts: bool = True,
     bootstrap: int = 0,
     seed: int = 0,
+    bootstrap_block: float | None = None,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -179,6 +180,7 @@ def identify(
             bootstrap of B refits (`_bootstrap`; some 5 fits' time per 8 refits, restarts
             included), and reports its bias estimate; 0 keeps the HAC intervals.
         seed: of the bootstrap's resampling.
+        bootstrap_block: the bootstrap's block length [s]; None: each trial's HAC bandwidth.
 
     Returns:
         The chosen model, every fitted model, metrics and warnings.
@@ -193,6 +195,8 @@ def identify(
         raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
     if bootstrap == 1:
         raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+    if bootstrap_block is not None and not bootstrap_block > 0:
+        raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
     if friction not in MODELS + ("auto",):
         raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
     check_physical(dict(fix or {}), dict(bounds or {}))
@@ -220,7 +224,11 @@ def identify(
         )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
     if bootstrap:
-        chosen = _bootstrapped(chosen, data, bootstrap, seed, options, say)
+        if bootstrap_block is None:
+            blocks = [max(1, b) for b in chosen.uncertainty["bandwidth"].values()]
+        else:
+            blocks = [max(1, round(bootstrap_block / t.sample_period)) for t in data]
+        chosen = _bootstrapped(chosen, data, blocks, bootstrap, seed, options, say)
         fits[chosen.friction] = chosen
     validation = []
     for t in held_out:
@@ -393,13 +401,13 @@ def _fit_model(model, data, joint, fix, bounds, options, nested=None) -> ModelFi
     return dataclasses.replace(summary, x0=x0)
 
 
-def _bootstrapped(fit: ModelFit, data, replicates: int, seed: int, options: _Options, say):
+def _bootstrapped(fit: ModelFit, data, blocks, replicates: int, seed: int, options, say):
     """`fit` with std and intervals from a residual bootstrap of `replicates` refits."""
     problem = fit.problem
     say(f"bootstrap: 0/{replicates} refits")
     result = _bootstrap.bootstrap(
         problem.x, problem.param, problem.problems, problem.layout, data, replicates=replicates,
-        block_lengths=[max(1, b) for b in fit.uncertainty["bandwidth"].values()], seed=seed,
+        block_lengths=blocks, seed=seed,
         start=fit.x0, rtol=_FTOL, atol=options.tolerance, max_steps=options.max_steps,
         restarts=options.restarts,
         progress=lambda done, total: say(f"bootstrap: {done}/{total} refits"),

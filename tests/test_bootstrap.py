@@ -161,3 +161,19 @@ def test_batched_refit_equals_one_fit_of_the_same_replicate():
         )
         np.testing.assert_allclose(batched.x[b], one.x, rtol=1e-9, atol=1e-12)
         assert batched.cost[b] == pytest.approx(one.cost, rel=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [(["--bootstrap", "-3"], "--bootstrap -3"), (["--bootstrap", "1"], "at least 2"),
+     (["--bootstrap", "4", "--bootstrap-block", "0"], "--bootstrap-block 0")],
+)  # fmt: skip
+def test_bad_bootstrap_options_exit_2_naming_them_and_write_nothing(
+    tmp_path, capsys, option, message
+):
+    write_recording(tmp_path / "chirp.mcap", ds.Recording((_chirp(3),)))
+    out = tmp_path / "model.json"
+    args = ["identify", str(tmp_path / "chirp.mcap"), "--friction", "viscous", "-o", str(out)]
+    assert main([*args, *option]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()

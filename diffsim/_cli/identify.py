@@ -48,6 +48,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "HAC covariance (honest for stick-slip fits; B of 100+ for the 95 %% quantiles); "
         "--seed seeds it",
     )
+    parser.add_argument(
+        "--bootstrap-block",
+        type=float,
+        metavar="SECONDS",
+        help="the bootstrap's block length (default: each trial's HAC bandwidth)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
     mcmc = parser.add_argument_group("posterior by MCMC (emcee, from the least-squares optimum)")
@@ -142,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             progress=lambda stage: status.update(stage),
             bootstrap=args.bootstrap,
             seed=args.seed,
+            bootstrap_block=args.bootstrap_block,
         )
     document = result_document(result)
     if request is not None:
