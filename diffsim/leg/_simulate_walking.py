@@ -40,14 +40,20 @@ over long trials, and finite differences or sampling where a step crosses events
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import sys
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
-from mujoco import mjx
+
+# MJX prints "Failed to import warp" on stdout when the optional Warp backend is absent; stdout
+# is where commands write tables and data, so the notice goes to stderr.
+with contextlib.redirect_stdout(sys.stderr):
+    from mujoco import mjx
 
 from .. import friction
 from .._joint import Drive, Joint
