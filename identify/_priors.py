@@ -198,6 +198,10 @@ def read_priors(path: str | Path) -> tuple[dict[str, PriorSpec], Likelihood | No
         document = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise InputError("no such file", path=path) from None
+    except IsADirectoryError:
+        raise InputError("is a directory; give a PRIORS.toml file", path=path) from None
+    except PermissionError:
+        raise InputError("cannot be read (permission denied)", path=path) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"not valid TOML ({e})", path=path) from None
     likelihood = None

@@ -318,9 +318,10 @@ OPTIONS += [  # non-physical --fix / --bounds values: refused before any recordi
     (FIT + "--fix inertia=1 --fix inertia=2", "--fix inertia is given twice"),
 ]
 # Accepted today (or a traceback); identify/ belongs to the identify work.
-IDENTIFY_GAPS = [
-    ("identify {nopos} --friction viscous -o {out}.json", "{nopos}"),  # names only the trial
-    (FIT + "--mcmc --priors {dir}", "{dir}"),  # IsADirectoryError
+# Refused before any fit: the trials are checked as they are read, PRIORS.toml when parsed.
+IDENTIFY_EARLY = [
+    ("identify {nopos} --friction viscous -o {out}.json", "{nopos}: trial 'a' has no 'position'"),
+    (FIT + "--mcmc --priors {dir}", "{dir}: is a directory"),
 ]
 # PRIORS.toml is checked against the sampled parameters, so after the least-squares fit.
 PRIORS = [
@@ -346,12 +347,8 @@ def _option_runs():
         yield pytest.param(
             command, fragment, id=" ".join(command.split()[:1] + command.split()[-2:])
         )
-    for command, fragment in IDENTIFY_GAPS:
-        # slow: each runs a whole fit (seconds) before it can fail
-        marks = [pytest.mark.xfail(reason="identify accepts it", strict=False), pytest.mark.slow]
-        yield pytest.param(
-            command, fragment, marks=marks, id="gap " + " ".join(command.split()[-2:])
-        )
+    for command, fragment in IDENTIFY_EARLY:
+        yield pytest.param(command, fragment, id="early " + " ".join(command.split()[-2:]))
 
 
 @pytest.mark.parametrize(("command", "fragment"), list(_option_runs()))

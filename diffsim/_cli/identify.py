@@ -84,16 +84,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _trials(paths, names, read_recording, InputError):
-    trials = []
-    for path in paths:
-        trials.extend(read_recording(path).trials)
+def _trials(paths, names, joint):
+    """The trials of the recordings at `paths` (those called `names`, if given), walking trials
+    expanded to `joint`'s swings, each checked now and named by its file (not after a fit)."""
+    from identify._data import trial_data
+    from identify._walking import expand
+
+    from .._errors import InputError
+    from .._mcap import read_recording
+
+    recorded = [(path, t) for path in paths for t in read_recording(path).trials]
     if names:
-        known = {t.name for t in trials}
+        known = {t.name for _, t in recorded}
         missing = [n for n in names if n not in known]
         if missing:
             raise InputError(f"--trial {missing[0]!r}: no such trial (have: {sorted(known)})")
-        trials = [t for t in trials if t.name in names]
+        recorded = [(path, t) for path, t in recorded if t.name in names]
+    trials = []
+    for path, trial in recorded:
+        # Walking trials -> the chosen leg joint's swings as one-joint trials (identify/_walking).
+        for one in expand([trial], joint, source=str(path)):
+            trial_data(one, source=str(path))
+            trials.append(one)
     return trials
 
 
@@ -108,9 +120,7 @@ def run(args: argparse.Namespace) -> int:
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
-    from .._errors import InputError
     from .._files import check_writable, write_json
-    from .._mcap import read_recording
 
     check_writable(args.output, force=args.force)  # before any work
     request = None
@@ -130,12 +140,8 @@ def run(args: argparse.Namespace) -> int:
     bounds = parse_bounds(args.bounds)
     check_physical(fix, bounds)  # before reading any recording
     window = parse_window(args.window)
-    trials = _trials(args.recordings, args.trial, read_recording, InputError)
-    validate = _trials(args.validate, None, read_recording, InputError)
-    # Walking trials -> the chosen leg joint's swings as one-joint trials (identify/_walking.py).
-    from identify._walking import expand
-
-    trials, validate = expand(trials, args.joint), expand(validate, args.joint)
+    trials = _trials(args.recordings, args.trial, args.joint)
+    validate = _trials(args.validate, None, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
         result = identify(
