@@ -42,6 +42,12 @@ of them ended 1 % higher in `stribeck_velocity`, 0.1 % lower in `coulomb`, the v
 main fits show against the truth), so a refit from the optimum measures a different, better
 placed estimator and misses both the bias and the scatter.
 
+A refit that ends above the cost of the point that made its data (theta_hat and the world's
+own states: -e* are its residuals) has missed the least-squares estimate, in a far local
+minimum; the main fit's own optimum is below the truth's cost (on the synthetic chirp plus
+swing, by chi^2 400), so such a refit is restarted at theta_hat and the lower kept (counted
+in `restarted_at_estimate`; `above_truth` counts those still above).
+
 The refits run side by side: the Levenberg-Marquardt loop is `vmap`ped over replicates (the
 measured positions and starts are the batched leaves), in chunks of a fixed size so one
 compiled solve serves every chunk, padding included.
@@ -81,6 +87,8 @@ class BootstrapResult:
     seed: int
     failed: int  # refits whose cost was not finite (left out)
     unconverged: int  # refits that stopped at the iteration limit (kept)
+    from_estimate: int = 0  # refits restarted at theta_hat (worse than their own truth)
+    above_truth: int = 0  # of those, refits still worse than their truth (kept)
 
     def physical(self) -> np.ndarray:
         """theta*_b in physical units [B, free]."""
@@ -112,6 +120,8 @@ class BootstrapResult:
             "replicates": int(self.replicates.shape[0]),
             "failed": self.failed,
             "unconverged": self.unconverged,
+            "restarted_at_estimate": self.from_estimate,
+            "above_truth": self.above_truth,
             "seed": self.seed,
             "block_length": list(self.block_lengths),
         }
@@ -192,6 +202,16 @@ def replicate(
         starts = np.arange(segments) * ticks
         out.append((_segment(flat, segments, ticks), q[starts], dq[starts]))
     return tuple(out)
+
+
+def truth_cost(data, truth: Sequence[np.ndarray], problems) -> float:
+    """r^T r / 2 of a replicate at the point that made it (theta_hat, the world's own starts:
+    no continuity gaps), in noise units: a least-squares refit can only be lower."""
+    cost = 0.0
+    for (rows, _, _), y, p in zip(data, truth, problems, strict=True):
+        error = _time_order(rows)[: y.size] - y
+        cost += 0.5 * float(np.sum(np.square(error / float(p.noise))))
+    return cost
 
 
 @eqx.filter_jit
@@ -330,12 +350,25 @@ def bootstrap(
     ]
     solve = _solver(param, problems, layout, rtol=rtol, atol=atol, max_steps=max_steps, chunk=chunk)
     washboard = [n for n in _multistart.WASHBOARD if n in param.free] if restarts else []
-    parts = []
+    parts, from_estimate, above = [], 0, 0
     for first in range(0, replicates, chunk):
         block = sets[first : first + chunk]
         fits = solve(np.repeat(start[None], len(block), axis=0), block)
         if washboard:
             fits = _descend(solve, fits, block, param, washboard)
+        # A refit worse than the point that made its data missed the least-squares estimate
+        # (a far local minimum: the main fit's own cost is below the truth's); restart it
+        # there, at theta_hat, and keep the lower.
+        floor = np.array([truth_cost(d, truth, problems) for d in block])
+        worse = np.flatnonzero(~(fits.cost <= floor * (1 + 1e-9)))
+        if worse.size:
+            again = solve(np.repeat(x[None], worse.size, axis=0), [block[i] for i in worse])
+            for j, i in enumerate(worse):
+                if again.cost[j] < fits.cost[i]:
+                    fits.x[i], fits.cost[i] = again.x[j], again.cost[j]
+                    fits.converged[i] = again.converged[j]
+            from_estimate += worse.size
+            above += int(np.count_nonzero(~(fits.cost[worse] <= floor[worse] * (1 + 1e-9))))
         parts.append(fits)
         if progress is not None:
             progress(first + len(block), replicates)
@@ -351,4 +384,6 @@ def bootstrap(
         seed=int(seed),
         failed=int(np.count_nonzero(~finite)),
         unconverged=int(np.count_nonzero(~np.concatenate([f.converged for f in parts])[finite])),
+        from_estimate=from_estimate,
+        above_truth=above,
     )

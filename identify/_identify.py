@@ -417,10 +417,11 @@ def _bootstrapped(fit: ModelFit, data, blocks, replicates: int, seed: int, optio
     uncertainty = dict(fit.uncertainty, estimator="bootstrap", std="bootstrap")
     uncertainty["bootstrap"] = result.document()
     warnings = list(fit.warnings)
-    if result.failed or result.unconverged:
+    if result.failed or result.unconverged or result.above_truth:
         warnings.append(
-            f"bootstrap: {result.failed} of {replicates} refits diverged (left out) and "
-            f"{result.unconverged} stopped at the iteration limit (kept)"
+            f"bootstrap: {result.failed} of {replicates} refits diverged (left out), "
+            f"{result.unconverged} stopped at the iteration limit and {result.above_truth} "
+            "ended above the cost of the point that made their data (kept)"
         )
     return dataclasses.replace(
         fit, std=std, bootstrap=summary, uncertainty=uncertainty, warnings=warnings

@@ -161,6 +161,10 @@ def test_batched_refit_equals_one_fit_of_the_same_replicate():
         )
         np.testing.assert_allclose(batched.x[b], one.x, rtol=1e-9, atol=1e-12)
         assert batched.cost[b] == pytest.approx(one.cost, rel=1e-10)
+        # The world is one of the model's own trajectories: its truth costs the resampled
+        # errors alone, and a least-squares refit ends below that (by about chi^2 n / 2).
+        floor = _bootstrap.truth_cost(data[b], truth, p.problems)
+        assert 0 < floor - one.cost < 3 * one.x.size
 
 
 @pytest.mark.parametrize(
