@@ -10,8 +10,8 @@ linearisation says: intervals centred on the estimate miss the truth.
 
 The bootstrap measures both on the fitted model itself. For b = 1..B it builds synthetic
 trials, the fitted model's simulated output plus a moving-block resample of that trial's
-residuals (Kunsch, 1989), refits them with the same estimator as the main fit (its start, solver and restarts),
-and reports, per free parameter,
+residuals (Kunsch, 1989), refits them with the same estimator as the main fit (its start,
+solver and restarts), and reports, per free parameter,
 
 - the bootstrap standard deviation of the refits theta*_b,
 - the bias estimate mean(theta*) - theta_hat, and the bias-corrected estimate
@@ -31,16 +31,21 @@ main fit's do, at its own smoothed states (`_data.local_states`).
 
 The blocks keep the residuals' autocorrelation (encoder quantisation stays constant for
 hundreds of samples while the joint moves slowly): each trial's block length is the HAC
-bandwidth `_covariance.robust` chose for it. Residuals are centred and scaled by
-sqrt(m / (m - n)) (m residuals, n fitted coordinates), as least-squares residuals are smaller
-than the errors by that factor.
+bandwidth `_covariance.robust` chose for it, or a length given (`identify(...,
+bootstrap_block=)`). Where the information sits in a small part of a trial (breakaways and
+stops of a stick-slip fit), structure there can be longer than the whole-trial bandwidth says:
+on one synthetic seed, blocks of 1 s instead of 12-28 samples widened the `stribeck_velocity`
+spread from 0.14 % to 0.9 %. Residuals are centred and scaled by sqrt(m / (m - n)) (m
+residuals, n fitted coordinates), as least-squares residuals are smaller than the errors by
+that factor.
 
 Each refit starts where the main fit started (the equation-error values), not at the optimum:
 the stick-slip cost has local minima close by (on the synthetic chirp plus swing, refits of a
 replicate started at theta_hat stayed within noise of it, while from the main fit's start half
 of them ended 1 % higher in `stribeck_velocity`, 0.1 % lower in `coulomb`, the very offsets the
-main fits show against the truth), so a refit from the optimum measures a different, better
-placed estimator and misses both the bias and the scatter.
+main fits show against the truth; measured with shooting segments as the world), so a refit
+from the optimum measures a different, better placed estimator and misses both the bias and
+the scatter.
 
 A refit that ends above the cost of the point that made its data (theta_hat and the world's
 own states: -e* are its residuals) has missed the least-squares estimate, in a far local
