@@ -177,8 +177,8 @@ def identify(
         restarts: restart the solver along `stribeck_velocity` (a washboard-shaped cost) until
             no restart lowers the cost (`_multistart`); False keeps the first optimum.
         bootstrap: B > 0 replaces the chosen model's std and ci95 by those of a residual
-            bootstrap of B refits (`_bootstrap`; 8 refits with restarts take about 4 fits' time,
-            restarts included), and reports its bias estimate; 0 keeps the HAC intervals.
+            bootstrap of B refits (`_bootstrap`; 8 refits, with restarts, take about 4 fits'
+            time) and reports its bias estimate; 0 keeps the HAC intervals.
         seed: of the bootstrap's resampling.
         bootstrap_block: the bootstrap's block length [s]; None: each trial's HAC bandwidth.
 
