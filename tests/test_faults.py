@@ -20,7 +20,7 @@ import pytest
 
 from diffsim import _trials
 from diffsim._cli import main
-from diffsim._errors import SimulationError
+from diffsim._errors import InputError, SimulationError
 from diffsim._files import write_json
 from diffsim._mcap import write_recording
 from diffsim._model import load_model
@@ -129,7 +129,11 @@ def test_tuning_through_a_diverging_simulation_writes_no_nan_gains(stiff_model, 
     assert "stop_stiffness=1e+07" in err
 
 
-@pytest.mark.xfail(reason="identify: numpy LinAlgError from a diverged fit", strict=False)
+@pytest.mark.xfail(
+    reason="identify: the fit slides to inertia ~1e-17 where the stops never diverge and exits 0 "
+    "with identifiability warnings; a fit pinned at a bound should say so",
+    strict=False,
+)
 def test_identify_through_a_diverging_simulation_is_one_line(tmp_path, capsys):
     time = np.arange(200) / 1000.0
     position = Channel(np.tanh(20 * time), "rad")
@@ -202,3 +206,53 @@ def test_a_write_removes_what_a_killed_writer_left_but_not_a_live_one(tmp_path):
     write_json(target, {"kp": 1.0})
     assert json.loads(target.read_text()) == {"kp": 1.0}
     assert not killed.exists() and live.exists() and other.exists()
+
+
+# -- optimisers and samplers that do not get where they should ---------------------------------
+
+
+def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch):
+    from identify import _posterior
+
+    monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
+    calls = []
+
+    def log_prob(ensemble):  # zero posterior (a prior's edge) for a first coordinate above 0.5
+        calls.append(ensemble.copy())
+        return np.where(ensemble[:, 0] > 0.5, -np.inf, -0.5 * np.sum(ensemble**2, axis=1))
+
+    rng = np.random.default_rng(0)
+    ensemble = _posterior._initial_ensemble(None, np.zeros(3), 64, rng, log_prob)
+    assert np.all(ensemble[:, 0] <= 0.5)
+    first = calls[0]
+    kept = first[:, 0] <= 0.5
+    assert 0 < (~kept).sum() < 64  # some had to be drawn again, the rest are untouched
+    np.testing.assert_array_equal(ensemble[kept], first[kept])
+
+
+def test_walkers_that_cannot_start_anywhere_stop_the_run_with_a_clear_error(monkeypatch):
+    from identify import _posterior
+
+    monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
+    nowhere = lambda ensemble: np.full(len(ensemble), -np.inf)  # noqa: E731
+    with pytest.raises(InputError, match="posterior is zero about the least-squares optimum"):
+        _posterior._initial_ensemble(None, np.zeros(2), 8, np.random.default_rng(0), nowhere)
+
+
+def test_a_fit_stopped_by_its_iteration_limit_says_so_with_its_status():
+    import jax
+
+    from diffsim._model import parse_model
+    from identify import identify
+
+    document = {"version": 1, "friction": "viscous", "parameters": {
+        "inertia": {"value": 0.07}, "damping": {"value": 0.4}}}  # fmt: skip
+    trial = synthetic_recording(parse_model(document), ["chirp"], seed=0).trials[0]
+    with jax.enable_x64(True):
+        stopped = identify([trial], friction="viscous", max_steps=1)
+        finished = identify([trial], friction="viscous")
+    assert not stopped.chosen.optimiser["success"] and finished.chosen.optimiser["success"]
+    status = stopped.chosen.optimiser["status"]
+    assert status != finished.chosen.optimiser["status"]
+    assert any("did not converge" in w and status in w for w in stopped.warnings)
+    assert not any("did not converge" in w for w in finished.warnings)
