@@ -1,9 +1,13 @@
 """Issue 3's synthetic acceptance: a chirp plus a free swing of a Stribeck joint, recorded by
 `diffsim simulate` (16384-count encoder, 1e-4 rad noise), identified for 20 seeds.
 
-The sweep is `slow` (minutes on two cores); the fast tests check the mechanism that makes it
-pass: restarts along `stribeck_velocity` (`identify._multistart`) leave a neighbouring local
-minimum of the washboard-shaped cost for the global one.
+The sweeps are `slow` (minutes on two cores for the estimates, hours for the bootstrap
+intervals); the fast tests check the mechanism that makes the estimates pass: restarts along
+`stribeck_velocity` (`identify._multistart`) leave a neighbouring local minimum of the
+washboard-shaped cost for the global one. The intervals checked are the residual bootstrap's
+(`identify(..., bootstrap=B)`, `identify._bootstrap`; its mechanism has fast tests in
+test_bootstrap.py): the HAC ones, a linearisation, cover 40 % (the stick-slip fit's estimates
+are biased by some 4 HAC std and scatter 2.5 times it).
 """
 
 import time
@@ -22,6 +26,9 @@ from identify._parameters import parameterise
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
 SWING_GRAVITY = 2.0  # [N m]
 TIGHT = ("inertia", "damping", "coulomb", "static")  # within 3 %; stribeck_velocity 15 %
+SEEDS = 20
+BOOTSTRAP = 40  # refits per seed (some 20 s each on two cores, restarts included)
+Z95 = 1.959963984540054
 
 
 def _recordings(seed: int):
@@ -97,18 +104,18 @@ def test_restarts_leave_a_neighbouring_local_minimum_for_the_global_one():
 @pytest.fixture(scope="module")
 def sweep():
     rows, started = [], time.perf_counter()
-    for seed in range(20):
+    for seed in range(SEEDS):
         result = identify(_recordings(seed), friction="stribeck")
         rows.append((result.values, result.std))
     seconds = time.perf_counter() - started
     truth = dict(TRUTH, gravity=SWING_GRAVITY)
     errors = {n: [v[n] / t - 1 for v, _ in rows] for n, t in truth.items()}
     ratios = {n: [(v[n] - t) / s[n] for v, s in rows] for n, t in truth.items()}
-    covered = np.mean([abs(r) <= 1.959963984540054 for rs in ratios.values() for r in rs])
+    covered = np.mean([abs(r) <= Z95 for rs in ratios.values() for r in rs])
     print(
-        f"\n20 seeds in {seconds:.0f} s; worst |error| %: "
+        f"\n{SEEDS} seeds in {seconds:.0f} s; worst |error| %: "
         + ", ".join(f"{n} {100 * max(map(abs, e)):.3f}" for n, e in errors.items())
-        + f"; 95 % intervals cover {100 * covered:.0f} % of (parameter, seed); worst "
+        + f"; the HAC 95 % intervals cover {100 * covered:.0f} % of (parameter, seed); worst "
         "|error| / std: " + ", ".join(f"{n} {max(map(abs, r)):.1f}" for n, r in ratios.items())
     )
     for name in ("stribeck_velocity", "coulomb"):
@@ -124,14 +131,32 @@ def test_acceptance_every_seed_within_3_percent_and_stribeck_velocity_within_15(
     assert max(map(abs, errors["stribeck_velocity"])) < 0.15
 
 
+@pytest.fixture(scope="module")
+def bootstrap_sweep():
+    """Per (parameter, seed): whether the bootstrap's 95 % interval holds the truth."""
+    truth = dict(TRUTH, gravity=SWING_GRAVITY)
+    inside, started = {n: [] for n in truth}, time.perf_counter()
+    for seed in range(SEEDS):
+        result = identify(_recordings(seed), friction="stribeck", bootstrap=BOOTSTRAP, seed=seed)
+        for name, t in truth.items():
+            low, high = result.chosen.bootstrap[name]["ci95"]
+            inside[name].append(low <= t <= high)
+    covered = np.mean([v for vs in inside.values() for v in vs])
+    print(
+        f"\n{SEEDS} seeds x {BOOTSTRAP} bootstrap refits in {time.perf_counter() - started:.0f} s; "
+        f"the bootstrap's 95 % intervals cover {100 * covered:.0f} % of (parameter, seed): "
+        + ", ".join(f"{n} {100 * np.mean(v):.0f} %" for n, v in inside.items())
+    )
+    return covered
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="not met: the intervals cover 40 % (worst |error| / std 3-9). Every seed's "
-    "stribeck_velocity comes out high (+0.0 to +1.9 %, mean +0.9 %; std 0.24 %) and coulomb low: "
-    "a bias of the estimator (there with white noise alone, gone without noise; the fit at the "
-    "truth is worse by chi^2 400, so no optimiser stop), and a scatter over seeds 2.5 times the std",
+    reason="not met. The HAC intervals cover 40 % (20 seeds); the bootstrap's (B = 8, seeds "
+    "0-2) cover 6, 1 and 0 of 6: refitted at theta_hat, the estimator is nearly unbiased "
+    "(stribeck_velocity bias +0.1 %, spread 0.1-0.3 %) while at the truth it is +0.9 % "
+    "(seeds: 0 to +1.9 %), so the bias is not one the fitted model reproduces",
     strict=False,
 )
-def test_acceptance_95_percent_intervals_cover_the_truth_in_85_percent_of_cases(sweep):
-    _, covered = sweep
-    assert covered >= 0.85
+def test_acceptance_95_percent_intervals_cover_the_truth_in_85_percent_of_cases(bootstrap_sweep):
+    assert bootstrap_sweep >= 0.85
