@@ -256,7 +256,14 @@ def mcap_content_cases() -> None:
     rows = good_rows_mcap()
     for row in rows[5:]:
         del row["torque"]
-    case("missing_channel.mcap", forge(rows=rows), "mcap", "trial 'chirp'", "sample 5", "no 'torque' in the message")
+    case(
+        "missing_channel.mcap",
+        forge(rows=rows),
+        "mcap",
+        "trial 'chirp'",
+        "sample 5",
+        "no 'torque' in the message",
+    )
     rows = good_rows_mcap()
     rows[7] = b'{"t": 0.07, "position": '
     case("message_not_json.mcap", forge(rows=rows), "mcap", "trial 'chirp'", "sample 7", "bad message")  # fmt: skip
