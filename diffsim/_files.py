@@ -10,12 +10,15 @@ import contextlib
 import errno
 import glob
 import json
+import math
 import os
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 from ._errors import InputError
 
@@ -77,6 +80,22 @@ def _remove_stale_temporaries(path: Path) -> None:
         with contextlib.suppress(OSError):  # another process may be removing it too
             if now - leftover.stat().st_mtime > _STALE_S:
                 leftover.unlink()
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON types (numpy scalars unwrapped); non-finite floats become None (JSON has
+    neither NaN nor inf)."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def write_json(path: str | os.PathLike, document: Any, *, force: bool = False) -> None:

@@ -35,6 +35,7 @@ import numpy as np
 
 import diffsim
 from diffsim import InputError, Trial
+from diffsim._files import jsonable
 from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
@@ -577,9 +578,9 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         "friction": fit.friction,
         "parameters": parameters,
         "free": list(fit.names),
-        "correlation": _finite(fit.correlation),
-        "covariance": _finite(fit.covariance),
-        "covariance_robust": _finite(fit.covariance_robust),
+        "correlation": np.asarray(fit.correlation).tolist(),
+        "covariance": np.asarray(fit.covariance).tolist(),
+        "covariance_robust": np.asarray(fit.covariance_robust).tolist(),
         "uncertainty": fit.uncertainty,
         "trials": fit.trials,
         "validation": result.validation,
@@ -594,23 +595,4 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         document["frequency_response"] = result.frequency_response
     if result.controller is not None:
         document["controller"] = result.controller
-    return _json_safe(document)
-
-
-def _finite(matrix: np.ndarray) -> list[list[float]]:
-    return [[float(v) if math.isfinite(v) else None for v in row] for row in np.asarray(matrix)]
-
-
-def _json_safe(value):
-    """NaN and inf become null (JSON has neither)."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
+    return jsonable(document)

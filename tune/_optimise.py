@@ -43,6 +43,7 @@ from jaxtyping import Array, Float
 
 import diffsim
 from diffsim._batch import batch_mesh, gather, shard_batch, shard_padded
+from diffsim._files import jsonable
 
 from . import _objectives as O
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
@@ -620,19 +621,4 @@ def gains_document(result: TunedGains, *, extra: Mapping[str, Any] | None = None
         "traces": result.traces,
     }
     doc.update(extra or {})
-    return _jsonable(doc)
-
-
-def _jsonable(value):
-    """Plain JSON types; non-finite floats become None (JSON has no inf)."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
+    return jsonable(doc)

@@ -51,6 +51,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import leg
+from diffsim._files import jsonable
 
 from ._optimise import HUMAN_STIFFNESS, project_halfspace_box
 from ._passivity import passivity_margin
@@ -502,7 +503,6 @@ def walking_constraints(
 def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -> dict:
     """The GAINS.json document (version 1) of a walking tuning: flat `gains` names
     "STATE.JOINT.kp|kd|theta_d" with units, as `tune.gains_document`'s."""
-    from ._optimise import _jsonable
 
     doc = {
         "version": 1,
@@ -532,7 +532,7 @@ def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -
         "optimiser": result.optimiser,
     }
     doc.update(extra or {})
-    return _jsonable(doc)
+    return jsonable(doc)
 
 
 def _named(gains: leg.WalkingGains) -> dict[str, dict[str, Any]]:

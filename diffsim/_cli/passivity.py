@@ -111,9 +111,9 @@ def run(args: argparse.Namespace) -> int:
         with atomic_open(args.output, "wb", force=args.force) as f:
             figure.savefig(f, format="png", dpi=120)
     if args.json:
-        from tune._optimise import _jsonable
+        from .._files import jsonable
 
-        print(json.dumps(_jsonable(answer), indent=2))
+        print(json.dumps(jsonable(answer), indent=2))
     else:
         _print(answer)
     return 0
