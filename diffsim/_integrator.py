@@ -1,17 +1,31 @@
-"""The plant's fixed-step integrator: semi-implicit Euler with implicit friction.
+"""The plant's fixed-step integrator: semi-implicit Euler with implicit friction, the
+friction's reversals located within the step.
 
-One substep of length h from (q, v, z):
+One substep of length h from (q, v, z), with e = u + tau_ext - offset + gravity(q) +
+cogging(q) + stop(q, v) - f_smooth the torque besides the set-valued Coulomb part F_slip and
+the viscous part b:
 
-    p      = J v + h [u + tau_ext - offset + gravity(q) + cogging(q) + stop(q, v) - f_smooth]
-    p      = sign(p) max(|p| - h F_slip(v), 0)          # set-valued Coulomb part, implicit
-    v_next = p / (J + h b)                              # viscous part, implicit
-    q_next = q + h v_next                               # symplectic position update
+    sliding:   v_next = (J v + h (e - F_slip(v) sign v)) / (J + h b)        # implicit in b
+    reversing: if that would cross zero, it does so at t0 = -J v / (e - F_slip(v) sign v),
+               and the rest r = h - t0 of the step starts from rest:
+               v_next = sign(r e) max(r |e| - r F_slip(0), 0) / (J + r b)   # proximal step
+    q_next = q + (h or r) v_next                                            # symplectic
 
 This is backward Euler on the viscous and the set-valued Coulomb friction (the proximal step
-of |v|): if the impulse that friction can supply in one step, h F_slip, exceeds the momentum
-the other torques would build, the joint stops exactly, so a load below breakaway holds the
-joint still with no regularising velocity and no creep. The Stribeck magnitude F_slip is
-taken at the substep's starting velocity (lagged by one substep).
+of |v|): if the impulse that friction can supply, r F_slip(0), exceeds the momentum the other
+torques build, the joint stops exactly, so a load below breakaway holds the joint still with
+no regularising velocity and no creep. The Stribeck magnitude F_slip is taken at the
+substep's starting velocity (lagged by one substep).
+
+Why the reversal is located: applying a whole step of friction against the end velocity (the
+plain proximal step) puts the friction's sign change at the step's end wherever within the
+step the velocity really crossed zero. The timing error, up to h, leaves a velocity error of
+up to 2 F h / J that the rest of the motion carries, and it wraps around each time a change of
+the parameters moves a reversal across a step boundary: a sawtooth in the trajectory as a
+function of the parameters, some 1e-4 rad on a 0.3 N m joint of 0.07 kg m^2 at h = 0.1 ms.
+Least squares on such a trajectory sees a washboard of local minima a noise level apart
+(fits of encoder data landed one rung off the truth, five standard deviations away). Located,
+the reversal time t_k h + t0 is a smooth function of the state, and so of the parameters.
 
 What it costs: first order in h (the position update is symplectic, so with no damping the
 energy error stays bounded and shrinks like h); gradients are finite everywhere (the
@@ -52,13 +66,22 @@ def substep(joint: Joint, state: JointState, torque: Scalar, dt: float) -> Joint
     external (human, load) torque.
     """
     q, v = state.position, state.velocity
-    bristle, smooth, slip = friction.model(joint.friction).step(joint, state.bristle, v, dt)
+    model = friction.model(joint.friction)
+    bristle, smooth, slip = model.step(joint, state.bristle, v, dt)
+    _, _, slip_at_rest = model.step(joint, state.bristle, jnp.zeros_like(v), dt)
     explicit = (
         torque - joint.offset + joint.conservative_torque(q) + joint.stop_torque(q, v) - smooth
     )
-    momentum = soft_threshold(joint.total_inertia * v + dt * explicit, dt * slip)
-    v_next = momentum / (joint.total_inertia + dt * joint.total_damping)
-    return JointState(q + dt * v_next, v_next, bristle)
+    inertia, damping = joint.total_inertia, joint.total_damping
+    sliding_torque = explicit - slip * jnp.sign(v)
+    reverses = (v * sliding_torque < 0) & (inertia * jnp.abs(v) < dt * jnp.abs(sliding_torque))
+    t0 = jnp.where(reverses, -inertia * v / jnp.where(reverses, sliding_torque, 1.0), 0.0)
+    rest = dt - t0
+    from_rest = soft_threshold(rest * explicit, rest * slip_at_rest) / (inertia + rest * damping)
+    sliding = (inertia * v + dt * sliding_torque) / (inertia + dt * damping)
+    stops = reverses | (v == 0)
+    v_next = jnp.where(stops, from_rest, sliding)
+    return JointState(q + jnp.where(stops, rest, dt) * v_next, v_next, bristle)
 
 
 def acceleration(joint: Joint, state: JointState, torque: Scalar) -> Scalar:
