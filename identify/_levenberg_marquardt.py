@@ -12,6 +12,13 @@ Nielsen's rule (Madsen, Nielsen and Tingleff, "Methods for non-linear least squa
 2004, section 3.2). The trial point's linearisation is kept when accepted, so an accepted step
 costs one `linearise`, and so does a rejected one.
 
+A step may also be bounded coordinate-wise (`max_move`, a box trust region): a step that would
+move some x_i by more than max_move_i is shortened along its own direction. On stick-slip fits
+this keeps a washboard coordinate from leaping: from a far start, the Gauss-Newton step
+shrank `stribeck_velocity` 40-fold in three accepted steps (the other parameters still off),
+and the fit then crept back up through the washboard's rungs for ~90 iterations; with every
+physical coordinate bounded to 0.25 per step it reaches a lower optimum in ~20.
+
 It stops when an accepted step moved every coordinate by less than `xtol` of its conditional
 standard deviation sqrt(2 cost / m / H_ii) (m residuals): with residuals in noise units that
 is a statistical tolerance, not a units-dependent one; or when the step's relative decrease
@@ -67,6 +74,7 @@ def levenberg_marquardt(
     xtol: float,
     ftol: float,
     progress: Callable | None = None,
+    max_move: Float[Array, " n"] | None = None,
 ) -> LMResult:
     """Minimise r(x)^T r(x) / 2 from `x0`, given `linearise(x) -> (cost, g, H, aux)`.
 
@@ -75,10 +83,12 @@ def levenberg_marquardt(
             cost marks a point where the model diverged (the step is rejected).
         x0: the start [n].
         residuals: how many residuals r has (for the conditional standard deviations).
-        max_steps: most iterations (accepted or not).
+        max_steps: most iterations (accepted or not); may be traced, as may the tolerances,
+            so fits that differ only in them share one compiled loop.
         xtol: stop when every |dx_i| < xtol sqrt(2 cost / residuals / H_ii).
         ftol: or when an accepted step lowered the cost by less than ftol of it.
         progress: `progress(step, cost, damping)` called from the loop (a host callback).
+        max_move: most |dx_i| of one step [n] (inf: unbounded); None: no bound.
 
     Call it inside `jit`: it is one `lax.while_loop`, whose first iteration evaluates x0
     (so `linearise` is compiled once, not once more outside the loop).
@@ -94,6 +104,8 @@ def levenberg_marquardt(
     def step(s: _State) -> _State:
         first = s.steps == 0
         dx = jnp.where(first, 0.0, -jnp.linalg.solve(s.h + s.damping * jnp.diag(s.scale), s.g))
+        if max_move is not None:
+            dx = dx * jnp.minimum(1.0, jnp.min(max_move / jnp.maximum(jnp.abs(dx), 1e-300)))
         predicted = -(s.g @ dx + 0.5 * dx @ (s.h @ dx))
         cost, g, h, aux = linearise(s.x + dx)
         actual = s.cost - cost

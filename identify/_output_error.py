@@ -56,11 +56,19 @@ def _count(problems: tuple[TrialProblem, ...]) -> int:
     return sum(int(np.count_nonzero(np.asarray(p.weight))) + 2 * (p.segments - 1) for p in problems)
 
 
+# Most change of a free physical parameter's unconstrained coordinate in one step (log or
+# softplus units: some 25 %; `_levenberg_marquardt`'s box trust region). The nuisance (segment
+# starts, sensor offsets) is unbounded.
+MAX_MOVE = 0.25
+
+
 @eqx.filter_jit
 def _solve(x0, param, problems, groups, layout: Layout, options: tuple):
     TRACES["solve"] += 1
-    max_steps, xtol, ftol, count = options
+    max_steps, xtol, ftol, count, max_move = options  # arrays: traced, one compile for all
     n = x0.shape[0]
+    k = len(param.free)
+    bound = jnp.concatenate([jnp.full(k, max_move), jnp.full(n - k, jnp.inf)])
 
     def linearise(x):
         blocks = _shooting.linearise(x, param, problems, groups, layout)
@@ -68,8 +76,9 @@ def _solve(x0, param, problems, groups, layout: Layout, options: tuple):
         return cost, g, h, blocks
 
     return levenberg_marquardt(
-        linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol, progress=_tell
-    )
+        linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
+        progress=_tell, max_move=bound,
+    )  # fmt: skip
 
 
 @eqx.filter_jit
@@ -119,14 +128,21 @@ def fit_output_error(
     rtol: float = 1e-8,
     atol: float = 1e-3,
     max_steps: int = 100,
+    max_move: float | None = None,
 ) -> OutputErrorFit:
     """Levenberg-Marquardt from `x0` (physical then nuisance, unconstrained).
 
     Stops when a step lowers the cost by less than `rtol` of it, or moves every coordinate by
-    less than `atol` of its conditional standard deviation.
+    less than `atol` of its conditional standard deviation. No step moves a physical
+    coordinate by more than `max_move` (None: `MAX_MOVE`; inf: unbounded). Fits that differ only in these
+    options, the data or the start share one compiled solve.
     """
     problems = tuple(problems)
-    options = (int(max_steps), float(atol), float(rtol), _count(problems))
+    max_move = MAX_MOVE if max_move is None else float(max_move)
+    options = tuple(
+        jnp.asarray(v)
+        for v in (int(max_steps), float(atol), float(rtol), float(_count(problems)), max_move)
+    )
     result = _solve(
         jnp.asarray(x0, dtype=jnp.float64), param, problems, _shooting.groups(problems), layout,
         options,
