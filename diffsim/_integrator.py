@@ -6,10 +6,10 @@ cogging(q) + stop(q, v) - f_smooth the torque besides the set-valued Coulomb par
 the viscous part b:
 
     sliding:   v_next = (J v + h (e - F_slip(v) sign v)) / (J + h b)        # implicit in b
-    reversing: if that would cross zero, it does so at t0 = -J v / (e - F_slip(v) sign v),
+    reversing: if that would cross zero (F_slip > 0), it does so at t0 = -J v / (e - F_slip(v) sign v),
                and the rest r = h - t0 of the step starts from rest:
                v_next = sign(r e) max(r |e| - r F_slip(0), 0) / (J + r b)   # proximal step
-    q_next = q + (h or r) v_next                                            # symplectic
+    q_next = q + h v_next                                                   # symplectic
 
 This is backward Euler on the viscous and the set-valued Coulomb friction (the proximal step
 of |v|): if the impulse that friction can supply, r F_slip(0), exceeds the momentum the other
@@ -74,14 +74,22 @@ def substep(joint: Joint, state: JointState, torque: Scalar, dt: float) -> Joint
     )
     inertia, damping = joint.total_inertia, joint.total_damping
     sliding_torque = explicit - slip * jnp.sign(v)
-    reverses = (v * sliding_torque < 0) & (inertia * jnp.abs(v) < dt * jnp.abs(sliding_torque))
+    # A reversal needs locating only where friction is set-valued (its sign flips with v).
+    reverses = (
+        (slip > 0)
+        & (v * sliding_torque < 0)
+        & (inertia * jnp.abs(v) < dt * jnp.abs(sliding_torque))
+    )
     t0 = jnp.where(reverses, -inertia * v / jnp.where(reverses, sliding_torque, 1.0), 0.0)
     rest = dt - t0
-    from_rest = soft_threshold(rest * explicit, rest * slip_at_rest) / (inertia + rest * damping)
+    # A reversal ends its first part at rest (its dependence on v is through t0); a joint at
+    # v == 0 keeps the J v term, zero in value, for the gradient with respect to v.
+    momentum = jnp.where(reverses, 0.0, inertia * v) + rest * explicit
+    from_rest = soft_threshold(momentum, rest * slip_at_rest) / (inertia + rest * damping)
     sliding = (inertia * v + dt * sliding_torque) / (inertia + dt * damping)
     stops = reverses | (v == 0)
     v_next = jnp.where(stops, from_rest, sliding)
-    return JointState(q + jnp.where(stops, rest, dt) * v_next, v_next, bristle)
+    return JointState(q + dt * v_next, v_next, bristle)
 
 
 def acceleration(joint: Joint, state: JointState, torque: Scalar) -> Scalar:

@@ -159,7 +159,10 @@ def test_batched_refit_equals_one_fit_of_the_same_replicate():
         one = O.fit_output_error(
             fit.x0, p.param, problems, p.layout, rtol=_FTOL, atol=1e-2, max_steps=200
         )
-        np.testing.assert_allclose(batched.x[b], one.x, rtol=1e-9, atol=1e-12)
+        # Equal up to rounding: the vmapped and the single solve are compiled apart, and their
+        # roundings move the stop (steps under atol = 1e-2 std) within that tolerance.
+        std = np.sqrt(np.diag(np.linalg.inv(one.hessian)))
+        assert np.max(np.abs(batched.x[b] - one.x) / std) < 1e-2
         assert batched.cost[b] == pytest.approx(one.cost, rel=1e-10)
         # The world is one of the model's own trajectories: its truth costs the resampled
         # errors alone, and a least-squares refit ends below that (by about chi^2 n / 2).

@@ -1,5 +1,7 @@
 """The plant integrator against closed forms, a tight ODE solver and its own order."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -92,6 +94,41 @@ def test_static_friction_holds_below_breakaway():
     inputs = ds.trial_inputs(1e-3, torque=jnp.full(5000, 0.3))
     tr = run(joint, inputs, substeps=10)
     assert np.max(np.abs(tr.position)) < 1e-3
+
+
+@pytest.mark.parametrize(("friction", "velocity"), [("viscous", 0.0), ("coulomb", -0.02)])
+def test_gradient_with_respect_to_the_initial_velocity_matches_finite_differences(
+    friction, velocity
+):
+    # A pendulum released at v0: at v0 = 0 exactly, and through a located reversal.
+    joint = ds.Joint(inertia=1.0, damping=0.3, coulomb=0.1, gravity=4.0, friction=friction)
+    inputs = ds.free_swing(duration=0.5, rate=100.0, initial_position=1.0)
+
+    def final(v0):
+        start = dataclasses.replace(inputs, initial_velocity=v0)
+        return ds.simulate(joint, Playback(), start, substeps=2).position[-1]
+
+    eps = 1e-6
+    fd = (final(velocity + eps) - final(velocity - eps)) / (2 * eps)
+    assert float(jax.grad(final)(jnp.asarray(velocity))) == pytest.approx(float(fd), rel=1e-6)
+    assert abs(float(fd)) > 0.1
+
+
+def test_reversal_is_located_within_the_step():
+    # A joint sliding at v0 > 0 against a steady push u < -F reverses at t1 = J v0 / (F - u)
+    # and slides back at (u + F) / J: velocity piecewise linear, which the integrator must
+    # reproduce wherever within a step t1 falls. Applying a whole step of friction against
+    # the end velocity instead errs by up to 2 F h / J (8.6e-3 rad/s here) as t1 sweeps the
+    # step: a sawtooth in the trajectory as a function of v0 or of the friction.
+    J, F, u, h, steps = 0.07, 0.3, -1.0, 1e-3, 10
+    joint = ds.Joint(inertia=J, damping=0.0, coulomb=F, friction="coulomb")
+    t = steps * h
+    for v0 in np.linspace(1e-4, 0.9 * (F - u) * h / J * steps, 41):
+        state = ds.JointState(jnp.array(0.0), jnp.asarray(v0), jnp.array(0.0))
+        for _ in range(steps):
+            state = ds.substep(joint, state, jnp.asarray(u), h)
+        t1 = J * v0 / (F - u)
+        assert float(state.velocity) == pytest.approx((u + F) / J * (t - t1), abs=1e-12)
 
 
 @pytest.mark.parametrize("friction", ["coulomb", "stribeck", "lugre"])
