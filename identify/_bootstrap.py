@@ -73,7 +73,7 @@ from jaxtyping import Array, Float
 from . import _multistart, _shooting
 from ._data import TrialData, local_states
 from ._levenberg_marquardt import levenberg_marquardt
-from ._output_error import _count, predict, split
+from ._output_error import _count, predict, split, step_bound
 from ._parameters import Parameterisation
 from ._problem import Layout, TrialProblem, _segment, trial_problem
 
@@ -237,8 +237,9 @@ def _solve_batch(x0, measured, param, problems, groups, layout: Layout, options:
             return cost, g, h, None
 
         r = levenberg_marquardt(
-            linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol
-        )
+            linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
+            max_move=step_bound(param, n),  # bounded steps, as the main fit's
+        )  # fmt: skip
         return r.x, r.cost, r.converged
 
     return jax.vmap(one)(x0, measured)

@@ -14,10 +14,12 @@ costs one `linearise`, and so does a rejected one.
 
 A step may also be bounded coordinate-wise (`max_move`, a box trust region): a step that would
 move some x_i by more than max_move_i is shortened along its own direction. On stick-slip fits
-this keeps a washboard coordinate from leaping: from a far start, the Gauss-Newton step
-shrank `stribeck_velocity` 40-fold in three accepted steps (the other parameters still off),
-and the fit then crept back up through the washboard's rungs for ~90 iterations; with every
-physical coordinate bounded to 0.25 per step it reaches a lower optimum in ~20.
+from far starts the Gauss-Newton step leaps along the washboard coordinate (`stribeck_velocity`
+shrank 40-fold in three accepted steps while the other parameters were still off) and the fit
+then creeps back through the rungs, or stays in a far one: on the benchmark's Stribeck chirp
+plus swing from 2x off (`benchmarks/identify_speed.py`, seeds 0-3), unbounded steps took
+42-72 iterations and on seed 3 ended at static +227 %; bounded to 0.25 per physical
+coordinate, 34-66, all at the same optimum as from the equation-error start.
 
 It stops when an accepted step moved every coordinate by less than `xtol` of its conditional
 standard deviation sqrt(2 cost / m / H_ii) (m residuals): with residuals in noise units that

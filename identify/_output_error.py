@@ -31,7 +31,9 @@ from ._problem import trial_residuals as trial_residuals
 
 # Where the loop's per-iteration host callback sends (step, cost, damping): one module-level
 # callback keeps the compiled solve the same whoever listens. A plain global, not a context
-# variable: XLA runs host callbacks on its own threads.
+# variable: XLA runs host callbacks on its own threads. With no listener the solve is compiled
+# without the callback: a program with one cannot go into JAX's persistent compilation cache
+# (which the CLI sets up).
 _LISTENERS: list[Callable] = []
 TRACES = {"solve": 0}  # times `_solve` was traced (a test asserts equal fits reuse it)
 
@@ -62,13 +64,18 @@ def _count(problems: tuple[TrialProblem, ...]) -> int:
 MAX_MOVE = 0.25
 
 
+def step_bound(param: Parameterisation, n: int, max_move=MAX_MOVE) -> jnp.ndarray:
+    """Most move of each of x's n coordinates in one step: `max_move` for the free physical
+    ones, none (inf) for the nuisance."""
+    k = len(param.free)
+    return jnp.concatenate([jnp.full(k, max_move), jnp.full(n - k, jnp.inf)])
+
+
 @eqx.filter_jit
-def _solve(x0, param, problems, groups, layout: Layout, options: tuple):
+def _solve(x0, param, problems, groups, layout: Layout, options: tuple, report: bool):
     TRACES["solve"] += 1
     max_steps, xtol, ftol, count, max_move = options  # arrays: traced, one compile for all
     n = x0.shape[0]
-    k = len(param.free)
-    bound = jnp.concatenate([jnp.full(k, max_move), jnp.full(n - k, jnp.inf)])
 
     def linearise(x):
         blocks = _shooting.linearise(x, param, problems, groups, layout)
@@ -77,7 +84,7 @@ def _solve(x0, param, problems, groups, layout: Layout, options: tuple):
 
     return levenberg_marquardt(
         linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
-        progress=_tell, max_move=bound,
+        progress=_tell if report else None, max_move=step_bound(param, n, max_move),
     )  # fmt: skip
 
 
@@ -145,7 +152,7 @@ def fit_output_error(
     )
     result = _solve(
         jnp.asarray(x0, dtype=jnp.float64), param, problems, _shooting.groups(problems), layout,
-        options,
+        options, bool(_LISTENERS),
     )  # fmt: skip
     success = bool(result.converged)
     steps = int(result.steps)

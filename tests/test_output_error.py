@@ -104,10 +104,13 @@ def test_equal_fits_reuse_one_compiled_solve_and_report_every_iteration():
     before = O.TRACES["solve"]
     with O.listening(lambda step, cost, damping: seen.append((step, cost))):
         first = O.fit_output_error(x0, param, problems, layout, max_steps=8)
-    # Other data and start of the same shapes: no new trace.
-    moved = [dataclasses.replace(p, measured=p.measured + 1e-4) for p in problems]
-    O.fit_output_error(x0 + 0.01, param, tuple(moved), layout, max_steps=8)
+        heard = len(seen)
+        # Other data, start, iteration limit and tolerances of the same shapes: no new trace.
+        moved = [dataclasses.replace(p, measured=p.measured + 1e-4) for p in problems]
+        O.fit_output_error(x0 + 0.01, param, tuple(moved), layout, max_steps=3, rtol=1e-4)
     assert O.TRACES["solve"] - before == 1
+    assert len(seen) - heard <= 4  # max_steps=3 held: step 0 and at most 3 more
+    seen = seen[:heard]
     steps = [s for s, _ in seen]
     assert steps == list(range(first.steps + 1))  # step 0 evaluates the start
     costs = [c for _, c in seen]
@@ -128,3 +131,58 @@ def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
     # At the optimum the residual is the sensor's noise (1e-4 rad plus quantisation).
     rmse = result.chosen.trials[0]["metrics"]["rmse"]
     assert 0.8e-4 < rmse < 2.5e-4
+
+
+def _linear_problem():
+    """r(x) = A x - b: Gauss-Newton's first step lands on the least-squares solution."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(12, 3))
+    solution = np.array([1.3, -0.7, 2.9])
+    b = a @ solution + 1e-3 * rng.normal(size=12)
+    best = np.linalg.lstsq(a, b, rcond=None)[0]
+    seen: list[np.ndarray] = []
+
+    def linearise(x):
+        jax.debug.callback(lambda v: seen.append(np.asarray(v)), x)
+        r = jnp.asarray(a) @ x - jnp.asarray(b)
+        return 0.5 * r @ r, jnp.asarray(a).T @ r, jnp.asarray(a.T @ a), None
+
+    return linearise, best, seen
+
+
+def test_bounded_steps_move_no_coordinate_further_than_the_bound_and_reach_the_optimum():
+    from identify._levenberg_marquardt import levenberg_marquardt
+
+    linearise, best, seen = _linear_problem()
+    free = levenberg_marquardt(linearise, jnp.zeros(3), residuals=12, max_steps=50,
+                               xtol=1e-6, ftol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(free.x, best, rtol=1e-9)
+    seen.clear()
+    bound = jnp.array([0.25, 0.25, jnp.inf])  # the last coordinate unbounded (a nuisance one)
+    capped = levenberg_marquardt(linearise, jnp.zeros(3), residuals=12, max_steps=50,
+                                 xtol=1e-6, ftol=1e-12, max_move=bound)  # fmt: skip
+    np.testing.assert_allclose(capped.x, best, rtol=1e-9)
+    assert bool(capped.converged)
+    # Every step is the evaluated point minus the one before it (all accepted: r is linear).
+    steps = np.diff(np.stack(seen), axis=0)
+    assert np.all(np.abs(steps[:, :2]) <= 0.25 + 1e-12)
+    # Shortened along its direction: the first step is the damped Gauss-Newton step scaled
+    # so its largest bounded coordinate is exactly 0.25; the unbounded one follows that scale.
+    assert np.max(np.abs(steps[0, :2])) == pytest.approx(0.25, rel=1e-12)
+    needed = int(np.ceil(np.max(np.abs(best[:2])) / 0.25))  # 6
+    assert int(free.accepted) < needed <= int(capped.accepted)
+
+
+def test_the_solve_carries_its_progress_callback_only_while_someone_listens():
+    # A program with a host callback cannot go into the persistent compilation cache that the
+    # CLI sets up, so the unheard solve must be compiled without it.
+    param, problems, layout, start = _two_trial_problem(substeps=1)
+    x0 = jnp.asarray(np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))]))
+    options = tuple(jnp.asarray(v) for v in (3, 1e-2, 1e-8, 100.0, O.MAX_MOVE))
+    groups = S.groups(problems)
+
+    def text(report):
+        return O._solve.lower(x0, param, problems, groups, layout, options, report).as_text()
+
+    assert "callback" not in text(False)
+    assert "callback" in text(True)
