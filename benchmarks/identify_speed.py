@@ -18,8 +18,9 @@ Every engine starts from the same guess, every parameter `--start-factor` (2) ti
   Levenberg-Marquardt output-error fit (multiple shooting, 0.5 s segments) starts 2x off.
   First call = compile included; second call = compile excluded. A third call from its own
   equation-error start, and the CLI end to end in a fresh process (`diffsim identify a.mcap
-  b.mcap --friction stribeck`, equation-error start, compile and imports included), are
-  reported beside it.
+  b.mcap --friction stribeck`, equation-error start, compile and imports included; with its
+  persistent compilation cache off, then cold (empty: it compiles and fills it) and warm (a
+  second run loads the compiled programs)), are reported beside it.
 - scipy and mujoco.sysid: see `_identify_reference` (what each fits, how MuJoCo's parameters
   map to diffsim's). `--scipy-shooting` adds scipy on diffsim's own multiple-shooting problem
   (sparse finite differences; slow). mujoco.sysid needs mujoco's extras
@@ -112,8 +113,12 @@ def run_diffsim(trials, start, substeps) -> tuple[identify.IdentifyResult, float
     return result, time.perf_counter() - began, stamps
 
 
-def run_cli(rec: diffsim.Recording, directory: Path) -> float:
-    """`diffsim identify` end to end in a fresh process (imports, compile, fit, write) [s]."""
+def run_cli(rec: diffsim.Recording, directory: Path) -> tuple[float, float, float]:
+    """`diffsim identify` end to end in fresh processes (imports, compile, fit, write) [s]:
+    with the compilation cache off, then twice on an empty cache of its own (cold: compiles
+    and fills it; warm: loads the compiled programs)."""
+    import os
+
     from diffsim._mcap import write_recording
 
     paths = []
@@ -122,9 +127,13 @@ def run_cli(rec: diffsim.Recording, directory: Path) -> float:
         write_recording(paths[-1], diffsim.Recording((trial,), rec.metadata))
     command = [sys.executable, "-m", "diffsim", "identify", *map(str, paths), "--friction",
                "stribeck", "-o", str(directory / "model.json"), "--force"]  # fmt: skip
-    began = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True)
-    return time.perf_counter() - began
+    seconds = []
+    for cache in ("0", str(directory / "cache"), str(directory / "cache")):
+        began = time.perf_counter()
+        env = dict(os.environ, DIFFSIM_COMPILATION_CACHE=cache)
+        subprocess.run(command, check=True, capture_output=True, env=env)
+        seconds.append(time.perf_counter() - began)
+    return tuple(seconds)
 
 
 def _diffsim_row(name, result, first, second, stamps, data, substeps, start) -> dict:
@@ -250,11 +259,13 @@ def main(argv=None) -> list[dict]:
         rows[-1]["wall_excl"] = None
     if "cli" not in args.skip and args.substeps == 10:
         with tempfile.TemporaryDirectory() as directory:
-            seconds = run_cli(rec, Path(directory))
-        rows.append({"engine": "diffsim CLI (fresh process)", "start": "equation error",
-                     "fitted": rows[0]["fitted"], "wall_incl": seconds, "wall_excl": None,
-                     "errors": {}, "rmse": None})  # fmt: skip
-        print(f"diffsim identify CLI end to end: {seconds:.2f} s", flush=True)
+            off, cold, warm = run_cli(rec, Path(directory))
+        for label, seconds in (("no cache", off), ("cold cache", cold), ("warm cache", warm)):
+            rows.append({"engine": f"diffsim CLI (fresh process, {label})",
+                         "start": "equation error", "fitted": rows[0]["fitted"],
+                         "wall_incl": seconds, "wall_excl": None, "errors": {}, "rmse": None})  # fmt: skip
+        print(f"diffsim identify CLI end to end: {off:.2f} s without the compilation cache, "
+              f"{cold:.2f} s filling it, {warm:.2f} s from it", flush=True)  # fmt: skip
     if "scipy" not in args.skip:
         fit = ref.fit_scipy(
             data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev,
