@@ -14,6 +14,13 @@ washboard coordinate moved by a few fixed factors (the other parameters and the 
 so the solver adapts them from close by), keep the first restart that lowers the cost, and
 repeat from there until no restart does. Restarts reuse the compiled solve (same shapes), and
 each costs one fit; a fit already at the global rung pays for one round of them.
+
+Since the integrator locates a friction reversal within its substep (c052391) and the solver
+bounds its steps (`_output_error.MAX_MOVE`), the rungs are rarer: over the 20 seeds of the
+acceptance sweep (tests/test_identify_coverage.py, equation-error start) no restart was
+accepted, and each candidate went back to the first optimum in 3-4 iterations (a round: some
+15 iterations, about half of a fit's total); from the benchmark's 2x start, one of seeds 0-3
+(seed 2) still took one. The round stays as the safety net it is.
 """
 
 from __future__ import annotations
