@@ -55,6 +55,30 @@ def test_reference_stride(reference):
     assert reference.belt_speed() == pytest.approx(1.03, abs=0.02)
 
 
+def test_pelvis_surge_fit_keeps_the_stance_foot_planted(reference):
+    # With the recorded surge this leg's stance foot drifts back by centimetres over stance;
+    # with the fitted surge its lowest sole point stays put (up to the smoothed corners),
+    # and the fit only redistributes progression within the stride (periodic, mean kept).
+    length = reference.belt_speed() * reference.period
+    heel, toe = sole_points(reference.hip, reference.knee, reference.ankle)
+    phase = reference.phase
+
+    def ground_x(surge):
+        point = np.where(toe[:, 1] < heel[:, 1], toe[:, 0], heel[:, 0])
+        return point + length * phase + surge
+
+    # Flat foot (heel on the ground, 5-25 %) and forefoot (toe, 35-60 %) support.
+    heel_down = (phase > 0.05) & (phase < 0.25)
+    toe_down = (phase > 0.35) & (phase < 0.6)
+    fitted = reference.pelvis_forward_fit()
+    for support in (heel_down, toe_down):
+        assert np.ptp(ground_x(reference.pelvis_forward)[support]) > 0.01
+        assert np.ptp(ground_x(fitted)[support]) < 2e-3
+    correction = fitted - reference.pelvis_forward
+    assert abs(correction[0] - correction[-1]) < 1e-3  # periodic: no net progression
+    assert 0.03 < np.max(correction) < 0.08
+
+
 @pytest.fixture(scope="module")
 def walk():
     return simulate_walking(speed=1.1, strides=4).trials[0]
@@ -96,8 +120,12 @@ def _check_gait(trial, reference, speed):
 
 
 def test_table_gains_walk(walk, reference):
-    # Measured: stance 0.61-0.66 (mean 0.62), peak knee 69.1-69.8 deg, strides 1.05-1.20 s.
+    # Measured: stance 0.630-0.633 (mean 0.632), peak knee 69.1 deg, strides 1.122 s (Table
+    # V: 1.167 s). The converged contact makes the walk a limit cycle: the strides agree to
+    # a few thousandths (the one-iteration solver's chatter spread them by 0.05 in stance).
     knee = _check_gait(walk, reference, 1.1)
+    _, stance, _ = _stride_figures(walk).T
+    assert np.ptp(stance[1:]) < 0.01
     assert np.all((knee > 50 * DEG) & (knee < 70 * DEG))
     assert walk.kind == "walking"
     assert walk.channels["grf"].unit == "N" and walk.channels["phase"].unit == "1"
@@ -108,15 +136,19 @@ def test_table_gains_walk(walk, reference):
 
 @pytest.fixture(scope="module")
 def fast_walks():
-    """Six nominal strides at each faster Table V speed (slow tests only)."""
-    return {speed: simulate_walking(speed=speed, strides=6).trials[0] for speed in (1.3, 1.6)}
+    """Ten nominal strides at each faster Table V speed (slow tests only)."""
+    return {speed: simulate_walking(speed=speed, strides=10).trials[0] for speed in (1.3, 1.6)}
 
 
 @pytest.mark.slow
 def test_table_gains_walk_at_1_3_m_s(reference, fast_walks):
-    # Measured: stance 0.60-0.66, strides 0.95-1.07 s (Table V: 0.97 s).
-    knee = _check_gait(fast_walks[1.3], reference, 1.3)
-    assert np.all(knee > 50 * DEG)
+    # The acceptance over ten strides. Measured: stance 0.627-0.629 (mean 0.627), peak knee
+    # 69.6 deg, strides 0.944-0.946 s (Table V: 0.967 s).
+    trial = fast_walks[1.3]
+    assert len(_strides(trial)) >= 9
+    knee = _check_gait(trial, reference, 1.3)
+    assert np.all((knee > 50 * DEG) & (knee < 70 * DEG))
+    assert np.max(np.abs(trial["knee.velocity"])) < 20.0
 
 
 @pytest.mark.slow
@@ -130,15 +162,14 @@ def test_walk_at_1_6_m_s_does_not_stall(fast_walks):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("speed", [1.3, 1.6])
 @pytest.mark.xfail(
     strict=True,
-    reason="peak knee 69.5-72.0 deg at 1.3 m/s, 72.6-74.0 at 1.6 (the reference's own 69.3 "
-    "deg, overshot by the push-off PD: K_d 11 N m s/rad, damping ratio 0.37); stance at 1.6 "
-    "0.70-0.72",
+    reason="1.6 m/s: stance 0.735, strides 1.052 s (Table V: 0.807), peak knee 73.8 deg: at "
+    "t_td the heel is still 8 mm up and moving forward at 1.4 m/s, lands 30 ms later 4.7 cm "
+    "further ahead, and the ankle reaches q_a,po 0.25 s late",
 )
-def test_faster_walks_meet_the_acceptance(reference, fast_walks, speed):
-    knee = _check_gait(fast_walks[speed], reference, speed)
+def test_walk_at_1_6_m_s_meets_the_acceptance(reference, fast_walks):
+    knee = _check_gait(fast_walks[1.6], reference, 1.6)
     assert np.all((knee > 50 * DEG) & (knee < 70 * DEG))
 
 
@@ -217,11 +248,9 @@ def test_ten_strides_do_not_blow_up(reference):
     trial = simulate_walking(speed=1.1, strides=10).trials[0]
     starts = _strides(trial)
     assert len(starts) >= 8
-    # Not an exact limit cycle (heel/toe chatter perturbs each stance), but every stride
-    # walks: stance and stride time hold stride by stride. Peak knee measured 69.0-70.0 deg
-    # in 8 of 9 strides and 71.6 in one (the acceptance's 70 is not met in every stride).
+    # The acceptance in every stride (measured: stance 0.630-0.633, peak knee 69.1 deg,
+    # strides 1.122 s), no blow-up.
     knee = _check_gait(trial, reference, 1.1)
-    assert np.all((knee > 50 * DEG) & (knee < 72 * DEG))
-    assert np.median(knee) < 70 * DEG
+    assert np.all((knee > 50 * DEG) & (knee < 70 * DEG))
     assert np.all(np.isfinite(trial["knee.position"]))
     assert np.max(np.abs(trial["knee.velocity"])) < 20.0

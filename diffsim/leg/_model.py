@@ -96,9 +96,12 @@ def leg_mjcf(
         timestep: MuJoCo step [s] (semi-implicit Euler, implicit joint damping).
         friction: heel/toe - ground sliding friction coefficient [1].
         iterations, ls_iterations: constraint solver (Newton) iterations and line-search
-            iterations. One warm-started Newton iteration per 1 ms step is enough for
-            these soft contacts and is what makes MJX reverse-differentiable (more than one
-            runs a `while_loop`, which has no reverse mode).
+            iterations. One warm-started Newton iteration per step is what makes MJX
+            reverse-differentiable (more than one runs a `while_loop`, which has no reverse
+            mode), but it does not converge the friction cone: at heel strike the heel slid
+            2-4 cm that a converged solve (4 iterations; 8 give the same strides) holds to
+            under 1 cm, and heel/toe chatter spiked the GRF to 10-15 kN. Walking trials use
+            the converged solve (`diffsim.leg.simulate_walking`); gradients the single one.
         hip_height: initial hip height [m]; by default the straight leg just touching.
     """
     hip_height = leg_length() if hip_height is None else hip_height

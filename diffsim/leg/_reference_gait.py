@@ -103,11 +103,43 @@ class ReferenceGait:
         bridged = np.where(
             stance, mismatch, np.interp(phase, phase[anchors], mismatch[anchors], period=1.0)
         )
-        width = max(1, int(round(window * len(phase))))
-        kernel = np.ones(width) / width
-        padded = np.concatenate([bridged[-width:], bridged, bridged[:width]])
-        smooth = np.convolve(padded, kernel, mode="same")[width:-width]
-        return recorded + smooth
+        return recorded + _circular_mean(bridged, window)
+
+    def pelvis_forward_fit(
+        self, hip: np.ndarray | None = None, stride_length: float | None = None
+    ) -> np.ndarray:
+        """Pelvis surge about the mean progression [m] that keeps this leg's stance foot
+        where it landed, for this package's leg walking `stride_length` [m] per stride
+        (default the reference's belt speed x period) with thigh angle `hip` [rad] (default
+        the reference's): the recorded surge plus a correction equal to the foot's drift,
+        tracked through stance on its lowest sole point (heel, then toe), bridged linearly
+        across swing back to zero (so the mean speed is kept) and smoothed like
+        `pelvis_height_fit`.
+
+        With the recorded surge the reference's foot, on this leg's segments, drifts back
+        2.0 cm by phi_po (q_a,po = 0.13 rad) and 5.2 cm by toe-off: the simulated leg's
+        planted foot then stood ahead of the reference's, its ankle reached q_a,po 0.05 s
+        late (0.39 s after heel strike against 0.35 s at 1.1 m/s) and stance took 0.66 of
+        the stride (0.63 with the fit)."""
+        hip = self.hip if hip is None else np.asarray(hip)
+        length = self.belt_speed() * self.period if stride_length is None else stride_length
+        n = len(hip)
+        heel, toe = sole_points(hip, self.knee, self.ankle)
+        progression = length * self.phase + self.pelvis_forward
+        ground = np.stack([heel[:, 0], toe[:, 0]], axis=-1) + progression[:, None]
+        ahead = np.roll(ground, -1, axis=0)
+        ahead[-1] += length  # the next stride's first sample
+        lowest = (toe[:, 1] < heel[:, 1]).astype(int)
+        rows = np.arange(n)
+        stance = self.grf > STANCE_FORCE
+        # The drift of one sole point over each sample, the point held fixed (no jump when
+        # the lowest point changes from heel to toe).
+        rate = np.where(stance, ahead[rows, lowest] - ground[rows, lowest], 0.0)
+        drift = np.concatenate([[0.0], np.cumsum(rate)[:-1]])
+        toe_off = int(np.flatnonzero(stance[:-1] & ~stance[1:])[0]) + 1
+        bridge = drift[toe_off] * (n - rows) / (n - toe_off)
+        correction = -np.where(rows >= toe_off, bridge, drift)
+        return self.pelvis_forward + _circular_mean(correction, 0.05)
 
     def belt_speed(self) -> float:
         """Walking (treadmill) speed [m/s]: how fast the flat stance foot moves backwards
@@ -123,6 +155,14 @@ class ReferenceGait:
         n = len(self.ankle)
         reached = (self.ankle >= push_off_angle) & (np.arange(n) < n // 2)
         return float(np.argmax(reached) / n)
+
+
+def _circular_mean(signal: np.ndarray, window: float) -> np.ndarray:
+    """Circular moving average of a periodic signal over `window` of its period."""
+    width = max(1, int(round(window * len(signal))))
+    kernel = np.ones(width) / width
+    padded = np.concatenate([signal[-width:], signal, signal[:width]])
+    return np.convolve(padded, kernel, mode="same")[width:-width]
 
 
 def load_reference_gait(path: str | Path | None = None) -> ReferenceGait:

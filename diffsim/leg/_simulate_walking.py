@@ -27,9 +27,10 @@ The diffsim joint models act at the knee and the ankle:
 - offset, cogging and hard stops (`Joint`) -> applied torques; the drive's torque limit by
   `Joint.saturate`; `Joint.gravity` must stay 0 (MuJoCo adds the links' gravity).
 
-Gradients: everything is differentiable (forward and reverse mode; the constraint solver
-runs one warm-started Newton iteration per step, which keeps MJX free of `while_loop`s), and
-the derivatives are exact for the piecewise-smooth simulation. But contact and the
+Gradients: everything is differentiable (forward and reverse mode; `simulate_leg`'s default
+model runs one warm-started Newton iteration per step, which keeps MJX free of
+`while_loop`s; `simulate_walking`, forward only, solves the contact to convergence, see
+`leg_mjx_model`), and the derivatives are exact for the piecewise-smooth simulation. But contact and the
 controller's state switches are events: a parameter that moves the instant of a contact
 change or a state switch moves a discontinuity the derivative does not see. Soft contact
 (solref 10 ms) keeps forces continuous in the state, yet heel/toe contact chatters in
@@ -74,6 +75,7 @@ HIP_BANDWIDTH = 2 * np.pi * 10.0  # rad/s: the prescribed DOFs' PD
 SUPPORT_STIFFNESS = 2.0e4  # N/m: the contralateral leg's spring to the pelvis height
 SUPPORT_DAMPING = 2.0 * np.sqrt(SUPPORT_STIFFNESS * _model.BODY_MASS)  # N s/m, critical
 SUPPORT_HANDOVER = 0.2  # share of body weight on this leg (reference) that ends the spring
+CONVERGED_ITERATIONS = 4  # constraint solver iterations of walking trials (8: same strides)
 
 
 class LegJoints(eqx.Module):
@@ -168,14 +170,16 @@ def walking_trial(
 
     The reference is time-scaled to the stride `period` [s] (by default `stride_period`),
     its hip excursion scaled by the ratio of stride lengths (speed x period) to the
-    reference's. The simulation starts at heel strike.
+    reference's, and its pelvis surge fitted so that this leg's stance foot, with the
+    reference's angles, stays where it landed (`ReferenceGait.pelvis_forward_fit`). The
+    simulation starts at heel strike.
     """
     period = stride_period(reference, speed) if period is None else period
     stretch = speed * period / (reference.belt_speed() * reference.period)
     mean_hip = float(np.mean(reference.hip))
     hip = _phase_table(mean_hip + stretch * (reference.hip - mean_hip))
     height = _phase_table(reference.pelvis_height_fit())
-    forward = _phase_table(reference.pelvis_forward)
+    forward = _phase_table(reference.pelvis_forward_fit(hip[:, 0], speed * period))
     weight = _model.BODY_MASS * _model.GRAVITY
     joints = np.stack([reference.knee, reference.ankle], axis=-1)
     rate = 1.0 / period
@@ -209,13 +213,20 @@ def _lookup(table, phase):
 
 
 @functools.lru_cache(maxsize=8)
-def leg_mjx_model(timestep: float = 1e-3, friction_coefficient: float = 1.0) -> mjx.Model:
-    """The MJX model of the leg (cached per timestep [s] and ground friction [1]).
+def leg_mjx_model(
+    timestep: float = 1e-3, friction_coefficient: float = 1.0, iterations: int = 1
+) -> mjx.Model:
+    """The MJX model of the leg (cached per timestep [s], ground friction [1] and constraint
+    solver iterations: 1 is reverse-differentiable, `CONVERGED_ITERATIONS` converges the
+    contact; see `diffsim.leg.leg_mjcf`).
 
     Built as concrete arrays even when first asked for under a trace, so the cache never
     holds a tracer."""
     with jax.ensure_compile_time_eval(), _mjx_promotion():
-        return mjx.put_model(_model.leg_model(timestep=timestep, friction=friction_coefficient))
+        model = _model.leg_model(
+            timestep=timestep, friction=friction_coefficient, iterations=iterations
+        )
+        return mjx.put_model(model)
 
 
 def _mjx_promotion():
@@ -450,7 +461,10 @@ def simulate_walking(
     joints = elery_joints() if joints is None else joints
     gains = table_gains(speed, subject) if gains is None else gains
     trial = walking_trial(reference, speed=speed, strides=strides, sample_period=sample_period)
-    out = jax.jit(simulate_leg)(joints, walking_controller(gains, reference), trial)
+    # Forward only, so the contact is solved to convergence (see `leg_mjx_model`).
+    model = leg_mjx_model(sample_period, iterations=CONVERGED_ITERATIONS)
+    controller = walking_controller(gains, reference)
+    out = jax.jit(functools.partial(simulate_leg, model=model))(joints, controller, trial)
     out = jax.tree.map(np.asarray, out)
     bad = ~np.all(np.isfinite(out.qpos), axis=-1)
     if bad.any():
