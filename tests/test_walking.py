@@ -166,7 +166,8 @@ def test_walk_at_1_6_m_s_does_not_stall(fast_walks):
     strict=True,
     reason="1.6 m/s: stance 0.735, strides 1.052 s (Table V: 0.807), peak knee 73.8 deg: at "
     "t_td the heel is still 8 mm up and moving forward at 1.4 m/s, lands 30 ms later 4.7 cm "
-    "further ahead, and the ankle reaches q_a,po 0.25 s late",
+    "further ahead, and the ankle reaches q_a,po 0.25 s late; in push-off the ankle is held "
+    "at its 130 N m limit for 56 ms (the 0.2 m toe lever needs more to lift the heel)",
 )
 def test_walk_at_1_6_m_s_meets_the_acceptance(reference, fast_walks):
     knee = _check_gait(fast_walks[1.6], reference, 1.6)
