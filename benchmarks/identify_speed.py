@@ -93,14 +93,19 @@ def recording(*, chirp, swing, noise, counts, seed, substeps) -> diffsim.Recordi
     return diffsim.Recording(a.trials + b.trials, {"source": "benchmarks/identify_speed.py"})
 
 
+CPU: list[float] = []  # process CPU time of each timed call [s]: steadier than wall on a shared CPU
+
+
 def start_values(factor: float) -> dict[str, float]:
     return {n: factor * v for n, v in TRUTH.items()}
 
 
 def run_diffsim(trials, start, substeps) -> tuple[identify.IdentifyResult, float, list[float]]:
     """`identify` from `start` (None: its own equation-error start); wall time and the
-    time of each Levenberg-Marquardt iteration since the call began."""
+    time of each Levenberg-Marquardt iteration since the call began. The call's process CPU
+    time (all threads) goes to `CPU[-1]`."""
     stamps: list[float] = []
+    cpu = time.process_time()
     began = time.perf_counter()
     listener = lambda *_: stamps.append(time.perf_counter() - began)  # noqa: E731
     patch = (
@@ -110,7 +115,9 @@ def run_diffsim(trials, start, substeps) -> tuple[identify.IdentifyResult, float
     )
     with patch, _output_error.listening(listener):
         result = identify.identify(trials, friction="stribeck", substeps=substeps)
-    return result, time.perf_counter() - began, stamps
+    wall = time.perf_counter() - began
+    CPU.append(time.process_time() - cpu)
+    return result, wall, stamps
 
 
 def run_cli(rec: diffsim.Recording, directory: Path) -> tuple[float, float, float]:
@@ -177,6 +184,7 @@ def _engine_row(name, fit: ref.EngineFit, rmse: float) -> dict:
 def table(rows: list[dict]) -> str:
     base = next(r for r in rows if r["engine"] == "diffsim")
     head = ["engine", "start", "wall incl. compile [s]", "wall excl. [s]", "vs diffsim (incl./excl.)",
+            "CPU incl./excl. [s]",
             "iterations", "simulations"] + [f"{c} err" for c in COLUMNS] + ["replay RMSE [rad]"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -187,7 +195,8 @@ def table(rows: list[dict]) -> str:
         )
         errors = [_error(r["errors"].get(c), c) for c in COLUMNS]
         excl = "" if r["wall_excl"] is None else f"{r['wall_excl']:.2f}"
-        cells = [r["engine"], r["start"], f"{r['wall_incl']:.2f}", excl, ratio,
+        cpu = "/".join(f"{r[k]:.2f}" for k in ("cpu_incl", "cpu_excl") if r.get(k) is not None)
+        cells = [r["engine"], r["start"], f"{r['wall_incl']:.2f}", excl, ratio, cpu,
                  str(r.get("iterations", "")), str(r.get("evaluations", "")), *errors,
                  "" if r.get("rmse") is None else f"{r['rmse']:.3g}"]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
@@ -248,8 +257,10 @@ def main(argv=None) -> list[dict]:
     second, t2, stamps2 = run_diffsim(rec.trials, start, args.substeps)
     rows.append(_diffsim_row("diffsim", second, t1, t2, stamps2, data, args.substeps, label))
     rows[-1]["first_iteration_at"] = stamps[0] if stamps else None  # compile, roughly
-    print(f"diffsim: {t1:.2f} s first call, {t2:.2f} s second; first LM iteration "
-          f"{stamps[0]:.2f} s into the first call, {len(stamps)} iterations", flush=True)  # fmt: skip
+    rows[-1]["cpu_incl"], rows[-1]["cpu_excl"] = CPU[-2], CPU[-1]
+    print(f"diffsim: {t1:.2f} s first call, {t2:.2f} s second (CPU {CPU[-2]:.2f} s, "
+          f"{CPU[-1]:.2f} s); first LM iteration {stamps[0]:.2f} s into the first call, "
+          f"{len(stamps)} iterations", flush=True)  # fmt: skip
     if "ee" not in args.skip:
         own, t3, stamps3 = run_diffsim(rec.trials, None, args.substeps)
         rows.append(
@@ -257,6 +268,7 @@ def main(argv=None) -> list[dict]:
         )
         rows[-1]["wall_incl"] = t3
         rows[-1]["wall_excl"] = None
+        rows[-1]["cpu_incl"] = CPU[-1]
     if "cli" not in args.skip and args.substeps == 10:
         with tempfile.TemporaryDirectory() as directory:
             off, cold, warm = run_cli(rec, Path(directory))
@@ -267,13 +279,16 @@ def main(argv=None) -> list[dict]:
         print(f"diffsim identify CLI end to end: {off:.2f} s without the compilation cache, "
               f"{cold:.2f} s filling it, {warm:.2f} s from it", flush=True)  # fmt: skip
     if "scipy" not in args.skip:
+        cpu = time.process_time()
         fit = ref.fit_scipy(
             data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev,
             ftol=args.scipy_tol, xtol=args.scipy_tol,
         )  # fmt: skip
+        cpu = time.process_time() - cpu
         rows.append(_engine_row("scipy least_squares (numpy loop)", fit,
                                 ref.replay_rmse(fit.values, data, args.substeps, fit.initial)))  # fmt: skip
-        print(f"scipy: {fit.wall_time:.2f} s, {fit.status}", flush=True)
+        rows[-1]["cpu_incl"] = rows[-1]["cpu_excl"] = cpu
+        print(f"scipy: {fit.wall_time:.2f} s (CPU {cpu:.2f} s), {fit.status}", flush=True)
     if args.scipy_shooting:
         fit = ref.fit_scipy_shooting(
             data, start, substeps=args.substeps, max_nfev=args.scipy_max_nfev,
