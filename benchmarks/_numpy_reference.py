@@ -7,11 +7,16 @@ The same model as `diffsim.simulate` for a horizontal Stribeck joint under `diff
     u        = kp (reference - q_k) + kd (reference_velocity - velocity) + torque + external
 
 then `substeps` substeps of h = T / substeps, the semi-implicit Euler of `diffsim._integrator`
-with the Stribeck magnitude taken at the substep's starting velocity:
+with the Stribeck magnitude taken at the substep's starting velocity and a reversal located
+within the step (`substep`):
 
     slip   = coulomb + (static - coulomb) exp(-(v / stribeck_velocity)^2)
-    p      = J v + h (u - offset);  p = p - clip(p, -h slip, h slip)
-    v_next = p / (J + h damping);   q_next = q + h v_next
+    e      = u - offset;  s = e - slip sign(v)
+    sliding:   v_next = (J v + h s) / (J + h damping)
+    reversing (v s < 0, J |v| < h |s|): t0 = -J v / s, r = h - t0,
+               p = r e;  v_next = (p - clip(p, -r static, r static)) / (J + r damping)
+    at rest (v = 0): as reversing with t0 = 0 and p = J v + h e
+    q_next = q + h v_next
 
 With a `gravity` term (m g l [N m], the link's weight; optional, 0 by default) the substep's
 explicit torque also holds - gravity sin(q - gravity_angle), taken at the substep's starting
@@ -34,10 +39,39 @@ import numpy as np
 PARAMETERS = ("inertia", "damping", "coulomb", "static", "stribeck_velocity", "offset")
 GRAVITY = ("gravity", "gravity_angle")  # optional; no gravity term when both are absent
 
-SCALAR = SimpleNamespace(exp=math.exp, sin=math.sin, clip=lambda x, lo, hi: min(max(x, lo), hi))
-ARRAY = SimpleNamespace(
-    exp=np.exp, sin=np.sin, clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+SCALAR = SimpleNamespace(
+    exp=math.exp,
+    sin=math.sin,
+    clip=lambda x, lo, hi: min(max(x, lo), hi),
+    sign=lambda x: float((x > 0) - (x < 0)),
+    abs=abs,
+    where=lambda c, a, b: a if c else b,
 )
+ARRAY = SimpleNamespace(
+    exp=np.exp,
+    sin=np.sin,
+    clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi),
+    sign=np.sign,
+    abs=np.abs,
+    where=np.where,
+)
+
+
+def substep(xp, v, explicit, slip, slip_at_rest, inertia, damping, h):
+    """v_next of one substep of `diffsim._integrator.substep`, on floats (xp = SCALAR) or
+    arrays (ARRAY): `explicit` is every torque but the set-valued `slip` (at v) and the
+    viscous `damping`; `slip_at_rest` is the set-valued magnitude at v = 0."""
+    sliding_torque = explicit - slip * xp.sign(v)
+    reverses = (
+        (slip > 0) & (v * sliding_torque < 0) & (inertia * xp.abs(v) < h * xp.abs(sliding_torque))
+    )
+    t0 = xp.where(reverses, -inertia * v / xp.where(reverses, sliding_torque, 1.0), 0.0)
+    rest = h - t0
+    momentum = xp.where(reverses, 0.0, inertia * v) + rest * explicit
+    friction = rest * slip_at_rest
+    from_rest = (momentum - xp.clip(momentum, -friction, friction)) / (inertia + rest * damping)
+    sliding = (inertia * v + h * sliding_torque) / (inertia + h * damping)
+    return xp.where(reverses | (v == 0), from_rest, sliding)
 
 
 def simulate(
@@ -80,7 +114,6 @@ def simulate(
     h = sample_period / substeps
     # Loop-invariant products, hoisted as a numpy programmer would.
     inertia, friction_gap = p["inertia"], p["static"] - p["coulomb"]
-    denominator = inertia + h * p["damping"]
     out = {name: [] for name in ("position", "velocity", "command")}
     previous = q
     for u_ff, ref, ref_vel, ext in zip(*per_tick, strict=True):
@@ -93,11 +126,9 @@ def simulate(
         explicit = command + ext - p["offset"]
         for _ in range(substeps):
             ratio = v / p["stribeck_velocity"]
-            slip = h * (p["coulomb"] + friction_gap * xp.exp(-(ratio * ratio)))
+            slip = p["coulomb"] + friction_gap * xp.exp(-(ratio * ratio))
             load = explicit - p["gravity"] * xp.sin(q - p["gravity_angle"]) if weight else explicit
-            momentum = inertia * v + h * load
-            momentum = momentum - xp.clip(momentum, -slip, slip)
-            v = momentum / denominator
+            v = substep(xp, v, load, slip, p["static"], inertia, p["damping"], h)
             q = q + h * v
     return {k: np.stack(a, axis=-1) for k, a in out.items()}
 

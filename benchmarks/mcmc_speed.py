@@ -36,6 +36,10 @@ import emcee  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _numpy_reference  # noqa: E402
+
 import diffsim  # noqa: E402
 import identify  # noqa: E402
 from identify import _mcmc  # noqa: E402
@@ -182,21 +186,17 @@ class NumpyLogPosterior:
     def _segment(self, v, torque, q, w, period):
         """Positions at the start of each tick [ticks + 1], and the last tick's velocity."""
         h = period / self.substeps
-        inertia, damping = v["inertia"], v["damping"]
-        slip = h * v.get("coulomb", 0.0)
+        inertia, damping, slip = v["inertia"], v["damping"], v.get("coulomb", 0.0)
         offset, gravity, angle = v.get("offset", 0.0), v["_gravity"], v.get("gravity_angle", 0.0)
-        denominator = inertia + h * damping
-        sin = math.sin
+        sin, xp = math.sin, _numpy_reference.SCALAR
         out = []
         for u in torque[:-1]:
             out.append(q)
             u = u - offset
             for _ in range(self.substeps):
                 # No sine where gravity does not act (the JAX joint drops the term too).
-                g = gravity * sin(q - angle) if gravity else 0.0
-                p = inertia * w + h * (u - g)
-                p = p - min(max(p, -slip), slip)
-                w = p / denominator
+                load = u - gravity * sin(q - angle) if gravity else u
+                w = _numpy_reference.substep(xp, w, load, slip, slip, inertia, damping, h)
                 q = q + h * w
         out.append(q)
         return out, w
@@ -205,21 +205,16 @@ class NumpyLogPosterior:
         """Every segment of a trial at once, numpy arrays [segments]: positions at the start
         of each tick [segments, ticks + 1], and each segment's last velocity [segments]."""
         h = period / self.substeps
-        inertia, damping = v["inertia"], v["damping"]
-        slip = h * v.get("coulomb", 0.0)
+        inertia, damping, slip = v["inertia"], v["damping"], v.get("coulomb", 0.0)
         offset, gravity, angle = v.get("offset", 0.0), v["_gravity"], v.get("gravity_angle", 0.0)
-        denominator = inertia + h * damping
-        torque = np.asarray(torque) - offset
+        torque, xp = np.asarray(torque) - offset, _numpy_reference.ARRAY
         out = np.empty(torque.shape)
         for i in range(torque.shape[1] - 1):
             out[:, i] = q
-            hu = h * torque[:, i]
+            u = torque[:, i]
             for _ in range(self.substeps):
-                p = inertia * w + hu
-                if gravity:
-                    p = p - (h * gravity) * np.sin(q - angle)
-                p = p - np.minimum(np.maximum(p, -slip), slip)
-                w = p / denominator
+                load = u - gravity * np.sin(q - angle) if gravity else u
+                w = _numpy_reference.substep(xp, w, load, slip, slip, inertia, damping, h)
                 q = q + h * w
         out[:, -1] = q
         return out, w

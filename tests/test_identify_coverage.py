@@ -1,13 +1,12 @@
 """Issue 3's synthetic acceptance: a chirp plus a free swing of a Stribeck joint, recorded by
 `diffsim simulate` (16384-count encoder, 1e-4 rad noise), identified for 20 seeds.
 
-The sweeps are `slow` (minutes on two cores for the estimates, hours for the bootstrap
-intervals); the fast tests check the mechanism that makes the estimates pass: restarts along
-`stribeck_velocity` (`identify._multistart`) leave a neighbouring local minimum of the
-washboard-shaped cost for the global one. The intervals checked are the residual bootstrap's
-(`identify(..., bootstrap=B)`, `identify._bootstrap`; its mechanism has fast tests in
-test_bootstrap.py): the HAC ones, a linearisation, cover 40 % (the stick-slip fit's estimates
-are biased by some 4 HAC std and scatter 2.5 times it).
+The sweep is `slow` (a few minutes on two cores); the fast test checks what makes it pass:
+the cost has no washboard of local minima about the truth (the integrator locates friction
+reversals within a step, `diffsim._integrator`), so one Levenberg-Marquardt run ends where a
+run started at the truth ends, and the intervals reported (HAC, `identify._covariance`)
+describe its scatter. The restarts along `stribeck_velocity` (`identify._multistart`) stay as
+a guard for costs that do have neighbouring minima; the first test checks their move.
 """
 
 import time
@@ -27,7 +26,6 @@ TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_veloci
 SWING_GRAVITY = 2.0  # [N m]
 TIGHT = ("inertia", "damping", "coulomb", "static")  # within 3 %; stribeck_velocity 15 %
 SEEDS = 20
-BOOTSTRAP = 40  # refits per seed (some 20 s each on two cores, restarts included)
 Z95 = 1.959963984540054
 
 
@@ -78,27 +76,25 @@ def test_shifted_moves_one_parameter_by_its_factor_and_keeps_bounds():
     assert 0.6 - 1e-5 < clipped < 0.6  # pushed to (inside) its upper bound, not past it
 
 
-def test_restarts_leave_a_neighbouring_local_minimum_for_the_global_one():
-    # Seed 0 is one where a single Levenberg-Marquardt run stops one rung of the washboard
-    # away from the truth (stribeck_velocity some 9 % low).
+def test_one_fit_ends_where_a_fit_from_the_truth_ends():
+    # With a whole step of friction applied against the end velocity, seed 0's fit stopped
+    # one rung of a washboard away (stribeck_velocity 9 % low), and fits started at the truth
+    # slid 5 to 15 std to a neighbouring rung.
     single = identify(_recordings(0), friction="stribeck", restarts=False)
     problem = single.chosen.problem
     param, solve = problem.param, _solver(problem)
-    stuck = solve(problem.x)
-    # A proper local minimum: the solver, restarted where it stopped, finds nothing lower.
-    assert solve(stuck.x).cost == pytest.approx(stuck.cost, rel=1e-6)
-    assert abs(_errors(param, stuck.x)["stribeck_velocity"]) > 0.05
-    best, log = M.descend(solve, stuck, param, ["stribeck_velocity"])
-    assert any(entry["accepted"] for entry in log)
-    assert 2 * (stuck.cost - best.cost) > 50  # chi^2 units: far beyond noise
-    errors = _errors(param, best.x)
+    fit = solve(problem.x)
+    values = param.values(fit.x[: len(param.free)]) | TRUTH
+    at_truth = fit.x.copy()
+    at_truth[: len(param.free)] = param.internal(values)
+    from_truth = solve(at_truth)
+    assert from_truth.cost == pytest.approx(fit.cost, rel=1e-6)
+    std = np.sqrt(np.diag(np.linalg.inv(fit.hessian)))[: len(param.free)]
+    k = len(param.free)
+    assert np.max(np.abs(from_truth.x[:k] - fit.x[:k]) / std) < 0.05
+    errors = _errors(param, fit.x)
     assert max(abs(errors[n]) for n in TIGHT) < 2e-3
     assert abs(errors["stribeck_velocity"]) < 0.02
-    # Global, as far as the truth can tell: a fit started at the true values ends no lower.
-    values = param.values(best.x[: len(param.free)]) | TRUTH
-    at_truth = best.x.copy()
-    at_truth[: len(param.free)] = param.internal(values)
-    assert solve(at_truth).cost > best.cost - 1e-6 * best.cost
 
 
 @pytest.fixture(scope="module")
@@ -131,32 +127,7 @@ def test_acceptance_every_seed_within_3_percent_and_stribeck_velocity_within_15(
     assert max(map(abs, errors["stribeck_velocity"])) < 0.15
 
 
-@pytest.fixture(scope="module")
-def bootstrap_sweep():
-    """Per (parameter, seed): whether the bootstrap's 95 % interval holds the truth."""
-    truth = dict(TRUTH, gravity=SWING_GRAVITY)
-    inside, started = {n: [] for n in truth}, time.perf_counter()
-    for seed in range(SEEDS):
-        result = identify(_recordings(seed), friction="stribeck", bootstrap=BOOTSTRAP, seed=seed)
-        for name, t in truth.items():
-            low, high = result.chosen.bootstrap[name]["ci95"]
-            inside[name].append(low <= t <= high)
-    covered = np.mean([v for vs in inside.values() for v in vs])
-    print(
-        f"\n{SEEDS} seeds x {BOOTSTRAP} bootstrap refits in {time.perf_counter() - started:.0f} s; "
-        f"the bootstrap's 95 % intervals cover {100 * covered:.0f} % of (parameter, seed): "
-        + ", ".join(f"{n} {100 * np.mean(v):.0f} %" for n, v in inside.items())
-    )
-    return covered
-
-
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="not met. The HAC intervals cover 40 % (20 seeds); the bootstrap's (B = 8, seeds "
-    "0-2) cover 6, 1 and 0 of 6: refitted at theta_hat, the estimator is nearly unbiased "
-    "(stribeck_velocity bias +0.1 %, spread 0.1-0.3 %) while at the truth it is +0.9 % "
-    "(seeds: 0 to +1.9 %), so the bias is not one the fitted model reproduces",
-    strict=False,
-)
-def test_acceptance_95_percent_intervals_cover_the_truth_in_85_percent_of_cases(bootstrap_sweep):
-    assert bootstrap_sweep >= 0.85
+def test_acceptance_95_percent_intervals_cover_the_truth_in_85_percent_of_cases(sweep):
+    _, covered = sweep
+    assert covered >= 0.85

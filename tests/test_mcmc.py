@@ -519,13 +519,10 @@ def chirp_swing_coverage(seeds, steps=2000):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="measured 0.68 (109 of 160 cases): 3 of 20 seeds' chains drift far from the optimum "
-    "(tau 100-200 steps), and 4 more miss inertia, damping, coulomb and gravity together by 2-4 "
-    "std; not yet understood",
-    strict=False,
-)
 def test_credible_intervals_are_calibrated_chirp_and_swing_20_seeds():
+    # Measured 0.894 of 160 (16 min on two loaded cores). It was 0.68 while the integrator put
+    # each friction reversal at a step's end: a washboard cost whose chains drifted between
+    # rungs (tau 100-200 steps) or sat 2-4 std off.
     fraction, cases = chirp_swing_coverage(range(20))
     print(f"coverage of 90 % intervals (chirp + free swing): {fraction:.3f} of {cases} cases")
     assert 0.80 <= fraction <= 0.98
