@@ -117,6 +117,9 @@ def _trials(paths, names, joint):
     return trials
 
 
+_CACHE_BYTES = 2**30  # most size of the compilation cache on disk (a Stribeck fit: ~0.2 MB)
+
+
 def compilation_cache(disabled: bool = False) -> Path | None:
     """The folder of JAX's persistent compilation cache for this run, set up (None: off).
 
@@ -144,6 +147,7 @@ def compilation_cache(disabled: bool = False) -> Path | None:
     # Every program, not only those over a second: identify compiles dozens of small ones.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    jax.config.update("jax_compilation_cache_max_size", _CACHE_BYTES)  # least recent go first
     return folder
 
 
