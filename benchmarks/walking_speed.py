@@ -2,10 +2,13 @@
 impedance controller with the diffsim joint models, side by side with plain MJX stepping the
 same model (no controller, no joint models, no prescribed hip), one 1.2 s stride at 1 kHz.
 
-    python benchmarks/walking_speed.py [--batch 1 4 8] [--repeats 3] [--float32]
+    python benchmarks/walking_speed.py [--batch 1 4 8] [--repeats 3] [--float32] [--iterations N]
 
 Prints a markdown table. Each batch is a vmap over knee damping values (diffsim) or initial
-knee angles (plain MJX); compile time is excluded and reported separately.
+knee angles (plain MJX); compile time is excluded and reported separately. Both solve the
+contact with `--iterations` constraint-solver iterations a step: by default the converged
+solve `diffsim simulate --trial walking` and `diffsim tune --task walking` use
+(`diffsim.leg.CONVERGED_ITERATIONS`); 1 is the reverse-differentiable model.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ def main() -> int:
     parser.add_argument("--batch", type=int, nargs="+", default=[1, 4, 8])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--float32", action="store_true", help="default: float64")
+    parser.add_argument("--iterations", type=int, default=None, help="default: converged")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", not args.float32)
 
@@ -43,7 +47,9 @@ def main() -> int:
 
     from diffsim import replace
     from diffsim.leg import (
+        CONVERGED_ITERATIONS,
         elery_joints,
+        leg_mjx_model,
         load_reference_gait,
         simulate_leg,
         table_gains,
@@ -51,7 +57,6 @@ def main() -> int:
         walking_trial,
     )
     from diffsim.leg._model import KNEE
-    from diffsim.leg._simulate_walking import leg_mjx_model
 
     reference = load_reference_gait()
     period = 1.2
@@ -59,11 +64,12 @@ def main() -> int:
     controller = walking_controller(table_gains(1.1), reference)
     base = elery_joints()
     steps = trial.length
-    model = leg_mjx_model(trial.sample_period)
+    iterations = args.iterations or CONVERGED_ITERATIONS
+    model = leg_mjx_model(trial.sample_period, iterations=iterations)
 
     def walk(damping):
         joints = dataclasses.replace(base, knee=replace(base.knee, damping=damping))
-        return simulate_leg(joints, controller, trial).qpos[-1]
+        return simulate_leg(joints, controller, trial, model=model).qpos[-1]
 
     def plain(knee):
         with jax.numpy_dtype_promotion("standard"):
@@ -77,7 +83,10 @@ def main() -> int:
 
     dtype = "float32" if args.float32 else "float64"
     device = jax.devices()[0].device_kind
-    print(f"\nWalking: {period} s stride, {steps} steps at 1 kHz, {dtype}, {device}\n")
+    print(
+        f"\nWalking: {period} s stride, {steps} steps at 1 kHz, {dtype}, {device}, "
+        f"{iterations} solver iterations\n"
+    )
     print(
         "| batch | diffsim walking (sims/s) | plain MJX (sims/s) | cost ratio | compile (s) diffsim / MJX |"
     )

@@ -195,8 +195,12 @@ def walking_errors(
     trial: leg.WalkingTrial,
     settle: int = 0,
 ) -> Float[Array, " 2"]:
-    """RMS knee and ankle angle errors [rad] against the reference, from tick `settle` on."""
-    out = leg.simulate_leg(joints, leg.walking_controller(gains, reference), trial)
+    """RMS knee and ankle angle errors [rad] against the reference, from tick `settle` on.
+
+    Walked on the contact `diffsim simulate --trial walking` solves (converged: the gradient
+    is a central difference, so no reverse pass needs the one-iteration solver)."""
+    model = leg.leg_mjx_model(trial.sample_period, iterations=leg.CONVERGED_ITERATIONS)
+    out = leg.simulate_leg(joints, leg.walking_controller(gains, reference), trial, model=model)
     error = (out.qpos[:, 3:5] - out.reference)[settle:]  # qpos columns knee, ankle
     return jnp.sqrt(jnp.mean(error * error, axis=0))
 

@@ -9,10 +9,12 @@ from ._model import leg_mjcf as leg_mjcf
 from ._model import leg_model as leg_model
 from ._reference_gait import ReferenceGait as ReferenceGait
 from ._reference_gait import load_reference_gait as load_reference_gait
+from ._simulate_walking import CONVERGED_ITERATIONS as CONVERGED_ITERATIONS
 from ._simulate_walking import LegJoints as LegJoints
 from ._simulate_walking import LegTrajectory as LegTrajectory
 from ._simulate_walking import WalkingTrial as WalkingTrial
 from ._simulate_walking import elery_joints as elery_joints
+from ._simulate_walking import leg_mjx_model as leg_mjx_model
 from ._simulate_walking import simulate_leg as simulate_leg
 from ._simulate_walking import simulate_walking as simulate_walking
 from ._simulate_walking import trial_loss as trial_loss
