@@ -147,7 +147,6 @@ def test_the_cli_compilation_cache_goes_under_the_users_cache_dir_and_can_be_tur
     assert folder == tmp_path / "xdg" / "diffsim" / "jax" and folder.is_dir()
     assert updates["jax_compilation_cache_dir"] == str(folder)
     assert updates["jax_persistent_cache_min_compile_time_secs"] == 0.0
-    assert 0 < updates["jax_compilation_cache_max_size"] <= 2**30  # bounded on disk
     updates.clear()
     monkeypatch.setenv("DIFFSIM_COMPILATION_CACHE", str(tmp_path / "elsewhere"))
     assert compilation_cache() == tmp_path / "elsewhere"

@@ -117,9 +117,6 @@ def _trials(paths, names, joint):
     return trials
 
 
-_CACHE_BYTES = 2**30  # most size of the compilation cache on disk (a Stribeck fit: ~0.2 MB)
-
-
 def compilation_cache(disabled: bool = False) -> Path | None:
     """The folder of JAX's persistent compilation cache for this run, set up (None: off).
 
@@ -127,7 +124,8 @@ def compilation_cache(disabled: bool = False) -> Path | None:
     cache keeps the compiled programs, so a later run on recordings of the same lengths skips
     compilation. DIFFSIM_COMPILATION_CACHE=0 (or `disabled`) turns it off; =DIR moves it
     from $XDG_CACHE_HOME/diffsim/jax (~/.cache/diffsim/jax). A folder that cannot be made
-    leaves it off (the run is only slower).
+    leaves it off (the run is only slower). Nothing is evicted (a bound on its size needs the
+    `filelock` package); a Stribeck fit adds some 0.2 MB, and the folder may be deleted.
     """
     import jax
 
@@ -144,10 +142,9 @@ def compilation_cache(disabled: bool = False) -> Path | None:
     except OSError:
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
-    # Every program, not only those over a second: identify compiles dozens of small ones.
+    # Every program, not only those over a second: a fit compiles some 20, most of them small.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    jax.config.update("jax_compilation_cache_max_size", _CACHE_BYTES)  # least recent go first
     return folder
 
 
