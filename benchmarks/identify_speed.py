@@ -53,6 +53,7 @@ import _identify_reference as ref  # noqa: E402
 
 import diffsim  # noqa: E402
 import identify  # noqa: E402
+from diffsim._cli.identify import single_threaded_blas  # noqa: E402
 from diffsim._model import Model  # noqa: E402
 from diffsim._synthetic import synthetic_recording  # noqa: E402
 from identify import _identify, _output_error, trial_data  # noqa: E402
@@ -239,6 +240,8 @@ def parse(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> list[dict]:
     args = parse(argv)
+    # As the CLI runs (diffsim identify): OpenBLAS on one thread; scipy's loop shares it.
+    single_threaded_blas()
     case = dict(QUICK if args.quick else FULL)
     for k in case:
         if getattr(args, k) is not None:

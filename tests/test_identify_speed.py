@@ -9,6 +9,7 @@ land on it too (its dry friction is not Stribeck, so its damping and Coulomb are
 
 import importlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -161,3 +162,21 @@ def test_the_cli_compilation_cache_goes_under_the_users_cache_dir_and_can_be_tur
     blocked.write_text("")
     monkeypatch.setenv("DIFFSIM_COMPILATION_CACHE", str(blocked / "jax"))  # cannot be made
     assert compilation_cache() is None and not updates
+
+
+def test_the_cli_runs_openblas_on_one_thread_unless_told_otherwise():
+    # In a fresh process: the setting is the process's own.
+    probe = (
+        "import ctypes, glob, os, numpy\n"
+        "from diffsim._cli.identify import single_threaded_blas\n"
+        "print(single_threaded_blas())\n"
+        "lib = glob.glob(os.path.join(os.path.dirname(numpy.__file__), '..', 'numpy.libs',"
+        " 'libscipy_openblas*'))[0]\n"
+        "print(ctypes.CDLL(lib).scipy_openblas_get_num_threads64_())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    run = lambda env: subprocess.run(  # noqa: E731
+        [sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert run(env) == ["True", "1"]
+    assert run(dict(env, OPENBLAS_NUM_THREADS="2")) == ["False", "2"]  # the user's choice holds

@@ -148,11 +148,43 @@ def compilation_cache(disabled: bool = False) -> Path | None:
     return folder
 
 
+def single_threaded_blas() -> bool:
+    """Run the OpenBLAS of numpy and scipy (their wheels' own copies) on one thread, unless
+    OPENBLAS_NUM_THREADS says how many; returns whether it did.
+
+    identify's dense algebra is small (pinv, lstsq and SVDs of some 100 x 100), where
+    OpenBLAS's threads only contend with XLA's: on the shared 2-core CPU a 112 x 112 pinv took
+    2 to 320 ms threaded, 2 ms on one thread, and the covariances of a Stribeck fit 1.1 s
+    against 0.3 s. The variable is read when numpy loads, before this runs, so the thread
+    count is set through the library's own call.
+    """
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return False
+    import ctypes
+
+    import numpy
+
+    done = False
+    for folder in ("numpy.libs", "scipy.libs"):
+        for path in (Path(numpy.__file__).parent.parent / folder).glob("libscipy_openblas*.so*"):
+            try:
+                library = ctypes.CDLL(str(path))  # the loaded copy: same handle
+            except OSError:
+                continue
+            for name in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads"):
+                if hasattr(library, name):
+                    getattr(library, name)(1)
+                    done = True
+                    break
+    return done
+
+
 def run(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
     compilation_cache(args.no_compilation_cache)
+    single_threaded_blas()
 
     from rich.console import Console
 
