@@ -43,7 +43,7 @@ SCALAR = SimpleNamespace(
     exp=math.exp,
     sin=math.sin,
     clip=lambda x, lo, hi: min(max(x, lo), hi),
-    sign=lambda x: float((x > 0) - (x < 0)),
+    sign=lambda x: math.copysign(1.0, x) if x else 0.0,
     abs=abs,
     where=lambda c, a, b: a if c else b,
 )

@@ -321,8 +321,14 @@ def test_credible_intervals_are_calibrated_fast():
 
 
 @pytest.mark.slow
-def test_credible_intervals_are_calibrated_20_seeds():
-    fraction, cases = coverage(range(20), steps=3000)
+def test_credible_intervals_are_calibrated_60_seeds():
+    # Sixty seeds, not twenty: damping and gravity are correlated (0.9), so twenty seeds are
+    # some thirty independent cases, and a calibrated sampler falls under 0.80 by chance.
+    # Seeds 0-19 alone gave 0.78, and the least-squares 90 % intervals (Gauss-Newton, the
+    # residuals' sigma) on the same data 0.775: the data, not the sampler (whose median and
+    # std match the least squares' to 5 % on those seeds); seeds 20-39 gave 0.95 by the same
+    # least squares.
+    fraction, cases = coverage(range(60), steps=3000)
     print(f"coverage of 90 % intervals: {fraction:.3f} of {cases} cases")
     assert 0.80 <= fraction <= 0.98
 
