@@ -136,6 +136,7 @@ class _Options:
     max_steps: int
     tolerance: float
     restarts: bool = True
+    delay: bool = False
 
 
 def identify(
@@ -156,6 +157,7 @@ def identify(
     bootstrap: int = 0,
     seed: int = 0,
     bootstrap_block: float | None = None,
+    delay: bool = False,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -182,6 +184,8 @@ def identify(
             time) and reports its bias estimate; 0 keeps the HAC intervals.
         seed: of the bootstrap's resampling.
         bootstrap_block: the bootstrap's block length [s]; None: each trial's HAC bandwidth.
+        delay: fit an input delay per open-loop trial with a recorded torque (the torque acts
+            `delay` [s] after its time stamp; within +-64 samples), reported per trial.
 
     Returns:
         The chosen model, every fitted model, metrics and warnings.
@@ -198,6 +202,8 @@ def identify(
         raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
     if bootstrap_block is not None and not bootstrap_block > 0:
         raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
+    if delay and bootstrap:
+        raise InputError("--bootstrap with --delay: the bootstrap does not resample delays yet")
     if friction not in MODELS + ("auto",):
         raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
     check_physical(dict(fix or {}), dict(bounds or {}))
@@ -209,7 +215,7 @@ def identify(
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
     joint = check_joint(data + held_out)
-    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts)
+    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts, delay)
     notes = _notes(data, fix or {})
     response = {}
     for t in data:
@@ -340,6 +346,8 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 initial=(float(q[0]), float(dq[0])),
                 segment_ticks=ticks,
                 position_offset=offsets and t.gravity and t.name != first_gravity,
+                # A delay shows only where a recorded torque drives the joint open loop.
+                delay=options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0,
             )
         )
     return problems
@@ -516,6 +524,7 @@ def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dic
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
         "position_offset": offset,
+        **({"delay": float(nuisance["delay"])} if problem.delay else {}),
         "metrics": _metrics.fit_metrics(t.position, predicted, noise),
         "_errors": (t.position - predicted) / noise,
         "trace": fit_trace(t.position, predicted, t.sample_period),

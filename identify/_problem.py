@@ -15,9 +15,11 @@ sample rate run in one `vmap`). A closed-loop trial is simulated whole, from
 its reference, under the controller of its metadata: the loop is stable, and a segment start
 would reset the controller's state.
 
-Nuisance per trial: the initial position and velocity of each segment, and a position sensor
+Nuisance per trial: the initial position and velocity of each segment, a position sensor
 offset for every gravity trial after the first (the first one's encoder zero is
-`gravity_angle`, shared).
+`gravity_angle`, shared), and optionally an input delay: the recorded torque acts `delay` [s]
+later (`delayed_torque`: linear interpolation between samples, so the delay is continuous and
+differentiable), within +-`MAX_DELAY_TICKS` samples.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from ._parameters import Parameterisation
 
 _DIVERGED = 1e8  # residual of a sample whose simulation diverged [noise units]
 _CONTINUITY = 10.0  # weight of a continuity gap relative to one sample's position error
+MAX_DELAY_TICKS = 64  # the torque window kept either side of a segment [samples]
 
 
 class TrialProblem(eqx.Module):
@@ -56,11 +59,13 @@ class TrialProblem(eqx.Module):
     position_scale: Float[Array, ""]
     velocity_scale: Float[Array, ""]
     noise: Float[Array, ""]
+    torque_window: Float[Array, "segments window"]  # torque, MAX_DELAY_TICKS either side
     continuity_position: Float[Array, ""]
     continuity_velocity: Float[Array, ""]
     controller: controllers.AbstractController
     gravity: bool = eqx.field(static=True)
     position_offset: bool = eqx.field(static=True)
+    delay: bool = eqx.field(static=True, default=False)
 
     @property
     def segments(self) -> int:
@@ -68,7 +73,7 @@ class TrialProblem(eqx.Module):
 
     @property
     def nuisance_size(self) -> int:
-        return 2 * self.segments + int(self.position_offset)
+        return 2 * self.segments + int(self.position_offset) + int(self.delay)
 
     def nuisance(self, z: Float[Array, " nuisance"]) -> dict:
         """Physical nuisance values from the unconstrained ones."""
@@ -78,7 +83,27 @@ class TrialProblem(eqx.Module):
             "initial_velocity": self.start_velocity + self.velocity_scale * z[s : 2 * s],
         }
         out["position_offset"] = self.position_scale * z[2 * s] if self.position_offset else 0.0
+        at = 2 * s + int(self.position_offset)
+        # In samples of the unconstrained coordinate: one unit is one sample period.
+        out["delay"] = self.inputs.sample_period * z[at] if self.delay else 0.0
         return out
+
+
+def delayed_torque(window: Float[Array, "segments window"], delay, sample_period: float):
+    """Segment torque rows [segments, window - 2 M] that act `delay` [s] (one, or one per
+    segment) after they were recorded: u(t - delay), linear between samples, held at the
+    window's ends."""
+    m = MAX_DELAY_TICKS
+    width = window.shape[-1] - 2 * m
+    shift = jnp.asarray(delay, window.dtype)[..., None] / sample_period  # one per row, or one
+    last = float(window.shape[-1] - 1)
+    at = jnp.clip(m + jnp.arange(width, dtype=window.dtype) - shift, 0.0, last)
+    floor = jnp.clip(jnp.floor(at), 0.0, last - 1.0)
+    frac, left = at - floor, floor.astype(int)
+    shape = window.shape[:-1] + (width,)
+    lo = jnp.take_along_axis(window, jnp.broadcast_to(left, shape), -1)
+    hi = jnp.take_along_axis(window, jnp.broadcast_to(left + 1, shape), -1)
+    return lo + frac * (hi - lo)
 
 
 def _pad(x: np.ndarray, length: int) -> np.ndarray:
@@ -99,6 +124,7 @@ def trial_problem(
     initial: tuple[float, float],
     segment_ticks: int | None,
     position_offset: bool = False,
+    delay: bool = False,
 ) -> TrialProblem:
     """Lay a trial out for the fit.
 
@@ -109,6 +135,7 @@ def trial_problem(
         initial: the initial position and velocity at sample 0.
         segment_ticks: ticks per shooting segment; None for one segment (single shooting).
         position_offset: free a sensor offset for this trial.
+        delay: free an input delay (an open-loop trial with a recorded torque).
     """
     n = len(trial)
     ticks = n - 1 if segment_ticks is None or trial.closed_loop else min(segment_ticks, n - 1)
@@ -129,6 +156,8 @@ def trial_problem(
     start_velocity = states[1][starts].copy()
     start_position[0], start_velocity[0] = initial
     reference_rows = _segment(reference, segments, ticks)
+    edge = np.pad(torque[:n], (MAX_DELAY_TICKS, total - n + MAX_DELAY_TICKS), mode="edge")
+    window = _window(edge, segments, ticks)
     inputs = diffsim.TrialInputs(
         reference=jnp.asarray(reference_rows),
         reference_velocity=jnp.asarray(np.gradient(reference_rows, trial.sample_period, axis=1)),
@@ -154,20 +183,34 @@ def trial_problem(
         position_scale=jnp.asarray(position_scale),
         velocity_scale=jnp.asarray(position_scale / min(duration, 0.1)),
         noise=jnp.asarray(noise),
+        torque_window=jnp.asarray(window),
         continuity_position=jnp.asarray(_CONTINUITY / noise),
         continuity_velocity=jnp.asarray(_CONTINUITY * min(duration, 0.1) / noise),
         controller=controller,
         gravity=trial.gravity,
         position_offset=position_offset,
+        delay=delay,
     )
 
 
+def _window(edge: np.ndarray, segments: int, ticks: int) -> np.ndarray:
+    """Rows [segments, ticks + 1 + 2 M] of a series padded by M = MAX_DELAY_TICKS each side."""
+    width = ticks + 1 + 2 * MAX_DELAY_TICKS
+    index = np.arange(segments)[:, None] * ticks + np.arange(width)[None, :]
+    return edge[index]
+
+
 def _inputs_with(problem: TrialProblem, nuisance: dict) -> diffsim.TrialInputs:
-    return dataclasses.replace(
+    inputs = dataclasses.replace(
         problem.inputs,
         initial_position=nuisance["initial_position"],
         initial_velocity=nuisance["initial_velocity"],
     )
+    if not problem.delay:
+        return inputs
+    period = problem.inputs.sample_period
+    torque = delayed_torque(problem.torque_window, nuisance["delay"], period)
+    return dataclasses.replace(inputs, torque=torque)
 
 
 def trial_joint(joint: diffsim.Joint, gravity: bool) -> diffsim.Joint:

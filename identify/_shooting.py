@@ -1,14 +1,15 @@
 """Multiple shooting's normal equations, assembled from each segment's small Jacobian block.
 
-Segment k of a trial depends only on the p shared parameters and its own start (q0_k, v0_k),
-so forward mode needs p + 2 tangents per segment (not p + 2 S), and its residual rows touch
-p + 5 columns of x: the shared ones, its start, the trial's sensor offset, and the next
-segment's start (through the continuity gaps). Each segment's rows therefore form a local
-block A_k [rows, p + 5] with a static map to the columns of x, and
+Segment k of a trial depends only on the p shared parameters, its own start (q0_k, v0_k) and
+the trial's input delay (where fitted), so forward mode needs p + 2 (+ 1) tangents per segment
+(not p + 2 S), and its residual rows touch p + 6 columns of x: the shared ones, its start, the
+trial's sensor offset, the next segment's start (through the continuity gaps) and the trial's
+delay. Each segment's rows therefore form a local block A_k [rows, p + 6] with a static map to
+the columns of x, and
 
     H = J^T J = sum_k P_k^T (A_k^T A_k) P_k,    g = J^T r = sum_k P_k^T (A_k^T r_k)
 
-cost N (p + 5)^2 flops instead of the N n^2 of a dense J (n = p + 2 S + offsets).
+cost N (p + 6)^2 flops instead of the N n^2 of a dense J (n = p + 2 S + offsets).
 
 The open-loop segments of all trials of one sample rate and segment length are simulated in
 one `vmap` (a gravity flag per segment switches the gravity torque off where it does not act),
@@ -30,7 +31,16 @@ import diffsim
 from diffsim import controllers
 
 from ._parameters import Parameterisation
-from ._problem import Layout, TrialProblem, combine, finite, joint_of, split, trial_joint
+from ._problem import (
+    Layout,
+    TrialProblem,
+    combine,
+    delayed_torque,
+    finite,
+    joint_of,
+    split,
+    trial_joint,
+)
 
 
 class Group(eqx.Module):
@@ -41,9 +51,11 @@ class Group(eqx.Module):
 
     inputs: diffsim.TrialInputs
     gravity: Float[Array, " segments"]
+    torque_window: Float[Array, "segments window"]
     controller: controllers.AbstractController
     members: tuple[tuple[int, int, int], ...] = eqx.field(static=True)
     has_gravity: bool = eqx.field(static=True)
+    has_delay: bool = eqx.field(static=True)
 
 
 def groups(problems: tuple[TrialProblem, ...]) -> tuple[Group, ...]:
@@ -72,9 +84,11 @@ def _group(members: list[TrialProblem], indices: list[int]) -> Group:
     return Group(
         inputs,
         jnp.asarray(gravity),
+        jnp.concatenate([p.torque_window for p in members]),
         members[0].controller,
         tuple((i, int(f), p.segments) for i, f, p in zip(indices, firsts, members, strict=True)),
         bool(gravity.any()),
+        any(p.delay for p in members),
     )
 
 
@@ -82,7 +96,7 @@ class TrialBlocks(eqx.Module):
     """A trial's residual rows and their Jacobian blocks, per segment.
 
     Rows of segment k: its ticks + 1 samples, then its two continuity gaps (zero for the last
-    segment). `columns` [segments, p + 5] maps each block column to x (n: none).
+    segment). `columns` [segments, p + 6] maps each block column to x (n: none).
     """
 
     position: Float[Array, "segments samples"]
@@ -106,19 +120,36 @@ def _segment_joint(joint: diffsim.Joint, group: Group, gravity) -> diffsim.Joint
 
 
 def _simulate_group(shared, starts, group: Group, param: Parameterisation, layout: Layout):
-    """Positions [S, L + 1], end velocities [S] and their derivatives in (shared, q0, v0)."""
+    """Positions [S, L + 1], end velocities [S] and their derivatives in (shared, q0, v0) and,
+    where the group fits delays, the segment's delay [s] (last)."""
+    period = group.inputs.sample_period
 
-    def segment(a, inputs, gravity):
-        joint = _segment_joint(joint_of(param.physical(a[:-2]), layout), group, gravity)
-        inputs = dataclasses.replace(inputs, initial_position=a[-2], initial_velocity=a[-1])
+    def segment(a, inputs, gravity, window):
+        k = a.shape[0] - 2 - int(group.has_delay)
+        joint = _segment_joint(joint_of(param.physical(a[:k]), layout), group, gravity)
+        inputs = dataclasses.replace(inputs, initial_position=a[k], initial_velocity=a[k + 1])
+        if group.has_delay:
+            torque = delayed_torque(window[None], a[k + 2], period)[0]
+            inputs = dataclasses.replace(inputs, torque=torque)
         trajectory = diffsim.simulate(joint, group.controller, inputs, substeps=layout.substeps)
         return trajectory.position, trajectory.velocity[-1]
 
-    def one(q0, v0, inputs, gravity):
-        a = jnp.concatenate([shared, q0[None], v0[None]])
-        return _value_and_jacfwd(lambda a: segment(a, inputs, gravity), a)
+    def one(q0, v0, d, inputs, gravity, window):
+        tail = [d[None]] if group.has_delay else []
+        a = jnp.concatenate([shared, q0[None], v0[None], *tail])
+        return _value_and_jacfwd(lambda a: segment(a, inputs, gravity, window), a)
 
-    return jax.vmap(one)(*starts, group.inputs, group.gravity)
+    return jax.vmap(one)(*starts, group.inputs, group.gravity, group.torque_window)
+
+
+def _segment_delays(problems, parts, group: Group) -> Float[Array, " segments"]:
+    """Each segment's delay [s] (its trial's; 0 where none is fitted)."""
+    return jnp.concatenate(
+        [
+            jnp.broadcast_to(problems[i].nuisance(parts[i])["delay"], (count,))
+            for i, _, count in group.members
+        ]
+    )
 
 
 def positions(x, param: Parameterisation, problems, groups_: tuple[Group, ...], layout: Layout):
@@ -133,6 +164,10 @@ def positions(x, param: Parameterisation, problems, groups_: tuple[Group, ...], 
             initial_position=jnp.concatenate([s["initial_position"] for s in starts]),
             initial_velocity=jnp.concatenate([s["initial_velocity"] for s in starts]),
         )
+        if group.has_delay:
+            delays = _segment_delays(problems, parts, group)
+            torque = delayed_torque(group.torque_window, delays, group.inputs.sample_period)
+            inputs = dataclasses.replace(inputs, torque=torque)
 
         position = jax.vmap(
             lambda inputs, gravity, group=group: diffsim.simulate(
@@ -150,30 +185,38 @@ def _columns(p: int, base: int, problem: TrialProblem, n: int) -> np.ndarray:
     k = np.arange(s)
     none = np.full(s, n)
     offset = np.full(s, base + 2 * s) if problem.position_offset else none
+    delay = np.full(s, base + 2 * s + int(problem.position_offset)) if problem.delay else none
     following = np.where(k < s - 1, base + k + 1, n)
     return np.stack(
         [*(np.full(s, j) for j in range(p)), base + k, base + s + k, offset,
-         following, np.where(k < s - 1, base + s + k + 1, n)],
+         following, np.where(k < s - 1, base + s + k + 1, n), delay],
         axis=1,
     )  # fmt: skip
 
 
-def _trial_blocks(problem: TrialProblem, z, position, end_velocity, d_position, d_end, columns):
-    p = d_position.shape[-1] - 2
+def _trial_blocks(
+    problem: TrialProblem, z, position, end_velocity, d_position, d_end, columns, delayed: bool
+):
+    p = d_position.shape[-1] - 2 - int(delayed)
     nuisance = problem.nuisance(z)
     errors, gap_q, gap_v = combine(problem, position, end_velocity, nuisance)
     ps, vs = problem.position_scale, problem.velocity_scale
     chain = jnp.concatenate([jnp.ones(p), jnp.stack([ps, vs])])  # d(q0, v0) / dz
     zeros = jnp.zeros(d_position.shape[:-1] + (1,))
     offset = zeros + (ps if problem.position_offset else 0.0)
-    rows = jnp.concatenate([d_position * chain, offset, zeros, zeros], -1)
+    # d(delay) / dz is one sample period; a group that fits delays carries its tangent.
+    period = problem.inputs.sample_period
+    delay = d_position[..., p + 2 :] * period if delayed else zeros
+    rows = jnp.concatenate([d_position[..., : p + 2] * chain, offset, zeros, zeros, delay], -1)
     rows = rows * problem.weight[..., None]
     s = problem.segments
     last = jnp.where(jnp.arange(s) < s - 1, 1.0, 0.0)[:, None]
+    none = jnp.zeros((s, 1))
+    delay_end = d_end[:, p + 2 :] * period if delayed else none
     step_q = jnp.concatenate(
-        [d_position[:, -1] * chain, jnp.zeros((s, 1)), -ps + zeros[:, 0], zeros[:, 0]], -1
+        [d_position[:, -1, : p + 2] * chain, none, -ps + none, none, delay[:, -1]], -1
     )
-    step_v = jnp.concatenate([d_end * chain, jnp.zeros((s, 1)), zeros[:, 0], -vs + zeros[:, 0]], -1)
+    step_v = jnp.concatenate([d_end[:, : p + 2] * chain, none, none, -vs + none, delay_end], -1)
     gaps = (
         jnp.stack([step_q * problem.continuity_position, step_v * problem.continuity_velocity], 1)
         * last[:, :, None]
@@ -194,15 +237,16 @@ def linearise(x, param: Parameterisation, problems, groups_: tuple[Group, ...], 
         starts = [problems[i].nuisance(parts[i]) for i, _, _ in group.members]
         q0 = jnp.concatenate([s["initial_position"] for s in starts])
         v0 = jnp.concatenate([s["initial_velocity"] for s in starts])
+        delays = _segment_delays(problems, parts, group)
         (position, end), (d_position, d_end) = _simulate_group(
-            shared, (q0, v0), group, param, layout
+            shared, (q0, v0, delays), group, param, layout
         )
         for i, first, count in group.members:
             rows = slice(first, first + count)
             columns = _columns(p, int(bases[i]), problems[i], n)
             out[i] = _trial_blocks(
                 problems[i], parts[i], position[rows], end[rows], d_position[rows], d_end[rows],
-                columns,
+                columns, group.has_delay,
             )  # fmt: skip
     return tuple(out)
 

@@ -161,3 +161,34 @@ def test_shipped_emps_replays_within_0_05_percent(tmp_path):
     trajectory = ds.simulate(model.joint, model.controller, inputs, substeps=10)
     q = trial["position"]
     assert np.linalg.norm(np.asarray(trajectory.position) - q) / np.linalg.norm(q) < 5e-4
+
+
+def test_delay_option_fits_and_reports_a_per_trial_delay(recording, tmp_path):
+    # The module's chirp has no delay: the fitted one is within a fraction of a sample of 0,
+    # and the joint stays where the fit without --delay puts it.
+    out = tmp_path / "m.json"
+    assert (
+        main(["identify", str(recording), "--friction", "coulomb", "--delay", "-o", str(out)]) == 0
+    )
+    document = json.loads(out.read_text())
+    assert abs(document["trials"][0]["delay"]) < 5e-5  # 1 ms samples
+    for name, value in TRUTH.items():
+        assert document["parameters"][name]["value"] == pytest.approx(value, rel=0.01)
+    bad = ["identify", str(recording), "--friction", "coulomb", "--delay", "--bootstrap", "4"]
+    assert main([*bad, "-o", str(tmp_path / "b.json")]) == 2
+    assert not (tmp_path / "b.json").exists()
+
+
+def test_simulated_trials_say_whether_gravity_acted():
+    # A chirp of a joint with a gravity term is simulated with it; identify takes a chirp to be
+    # horizontal unless the metadata says otherwise, so the recording must say it (a knee
+    # model with gravity once gave a 49 % chirp fit).
+    from identify import trial_data
+
+    for gravity, expected in ((2.0, True), (0.0, False)):
+        model = ds.Model(
+            ds.Joint(**TRUTH, gravity=gravity, friction="coulomb"), None, 1000.0, ds.Sensor(), {}
+        )
+        trial = ds.synthetic_recording(model, ["chirp"], options={"duration": 0.5}).trials[0]
+        assert trial.metadata["gravity"] is expected
+        assert trial_data(trial).gravity is expected

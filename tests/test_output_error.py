@@ -54,7 +54,7 @@ def test_transforms_round_trip_respect_bounds_and_have_the_right_derivative():
         assert param.jacobian(x)[i] == pytest.approx((up - down) / (2 * h), rel=1e-6)
 
 
-def _two_trial_problem(substeps=4):
+def _two_trial_problem(substeps=4, delay=False):
     joint = ds.Joint(**TRUTH, friction="stribeck")
     chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=2.0, f1=5.0), 0)
     swings = [
@@ -69,7 +69,9 @@ def _two_trial_problem(substeps=4):
         for i, q0 in enumerate((1.0, 0.5))
     ]
     data = [trial_data(chirp)] + [trial_data(s) for s in swings]
-    options = I._Options(substeps, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-2)
+    options = I._Options(
+        substeps, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-2, delay=delay
+    )
     names = I.physical_names("stribeck", joint="rotary", torque=True, gravity=True)
     start = I._start_values("stribeck", names, data, {}, None)
     param = parameterise(names, start)
@@ -78,10 +80,12 @@ def _two_trial_problem(substeps=4):
     return param, problems, layout, start
 
 
-def test_block_normal_equations_equal_those_of_the_dense_forward_jacobian():
-    param, problems, layout, start = _two_trial_problem()
+@pytest.mark.parametrize("delay", [False, True])
+def test_block_normal_equations_equal_those_of_the_dense_forward_jacobian(delay):
+    param, problems, layout, start = _two_trial_problem(delay=delay)
     assert [p.segments for p in problems] == [4, 2, 2]
     assert [p.position_offset for p in problems] == [False, False, True]
+    assert [p.delay for p in problems] == [delay, False, False]  # swings have no torque
     groups = S.groups(problems)
     assert len(groups) == 1 and groups[0].has_gravity  # one batch: one scan, one compile
     x = jnp.asarray(np.concatenate([param.internal(start), 0.01 * np.ones(sum(layout.sizes))]))
@@ -186,3 +190,29 @@ def test_the_solve_carries_its_progress_callback_only_while_someone_listens():
 
     assert "callback" not in text(False)
     assert "callback" in text(True)
+
+
+def test_recovers_an_input_delay_and_the_joint_it_hides():
+    # The torque acts 4.3 ms after its time stamps (a drive's latency): fitted as a nuisance,
+    # the delay comes back to a small fraction of a sample, and the joint with it; ignored,
+    # the fit blames the lag on the joint.
+    truth = dict(inertia=0.07, damping=0.4, coulomb=0.3)
+    joint = ds.Joint(**truth, friction="coulomb")
+    inputs = ds.torque_chirp(duration=4.0, f1=8.0, amplitude=1.0)
+    t = np.asarray(inputs.time)
+    lag = 4.3e-3
+    late = dataclasses.replace(inputs, torque=jnp.asarray(np.interp(t - lag, t, inputs.torque)))
+    trial = _trial("chirp", "chirp", joint, late, 0)
+    trial = ds.Trial(
+        "chirp", "chirp", "rotary", trial.time,
+        {"position": trial.channels["position"], "torque": ds.Channel(np.asarray(inputs.torque), "N m")},
+    )  # fmt: skip
+    fitted = identify([trial], friction="coulomb", delay=True)
+    report = fitted.chosen.trials[0]
+    assert report["delay"] == pytest.approx(lag, abs=5e-5)
+    for name, value in truth.items():
+        assert fitted.values[name] == pytest.approx(value, rel=5e-3), name
+    ignored = identify([trial], friction="coulomb")
+    assert "delay" not in ignored.chosen.trials[0]
+    worst = max(abs(ignored.values[n] / v - 1) for n, v in truth.items())
+    assert worst > 10 * max(abs(fitted.values[n] / v - 1) for n, v in truth.items())

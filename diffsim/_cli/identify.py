@@ -51,6 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed seeds it",
     )
     parser.add_argument(
+        "--delay",
+        action="store_true",
+        help="fit an input delay per open-loop trial with a torque channel (the torque acts "
+        "that long after its time stamp, within 64 samples); reported per trial",
+    )
+    parser.add_argument(
         "--bootstrap-block",
         type=float,
         metavar="SECONDS",
@@ -227,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
             bootstrap=args.bootstrap,
             seed=args.seed,
             bootstrap_block=args.bootstrap_block,
+            delay=args.delay,
         )
     document = result_document(result)
     if request is not None:
