@@ -72,6 +72,9 @@ def _trial_from(
     if np.any(np.asarray(inputs.external) != 0):
         channels["external"] = Channel(inputs.external, role_unit("external", joint))
     meta = dict(metadata)
+    # Say whether gravity acted: `identify` takes a chirp or a step to be horizontal unless
+    # its metadata says otherwise, and a model with a gravity term simulates every trial with it.
+    meta.setdefault("gravity", bool("gravity" in model.joint.terms and model.joint.gravity != 0))
     if closed_loop:
         meta["controller"] = controller_spec(controller)
     return Trial(name, kind, joint, np.asarray(trajectory.time), channels, meta)
