@@ -347,7 +347,9 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 segment_ticks=ticks,
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
-                delay=options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0,
+                delay=bool(
+                    options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0
+                ),
             )
         )
     return problems
