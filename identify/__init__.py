@@ -8,6 +8,7 @@ Run with float64 enabled; the package never changes JAX settings itself.
 
 from ._data import TrialData as TrialData
 from ._data import trial_data as trial_data
+from ._document import result_document as result_document
 from ._equation_error import EquationErrorResult as EquationErrorResult
 from ._equation_error import equation_error as equation_error
 from ._equation_error import filtered_states as filtered_states
@@ -19,7 +20,6 @@ from ._identify import MODELS as MODELS
 from ._identify import IdentifyResult as IdentifyResult
 from ._identify import ModelFit as ModelFit
 from ._identify import identify as identify
-from ._identify import result_document as result_document
 from ._metrics import fit_metrics as fit_metrics
 from ._metrics import fit_percent as fit_percent
 from ._metrics import ljung_box as ljung_box

@@ -35,9 +35,6 @@ import numpy as np
 
 import diffsim
 from diffsim import InputError, Trial
-from diffsim._files import jsonable
-from diffsim._model import VERSION
-from diffsim._units import parameter_unit
 
 from . import _bootstrap, _covariance, _metrics, _multistart, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
@@ -58,7 +55,6 @@ from ._parameters import Parameterisation, check_physical, parameterise, physica
 from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
-Z95 = 1.959963984540054
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none
 # A model that contains another (Stribeck is Coulomb at static = coulomb) also starts from
 # that one's optimum, when it was fitted first (--friction auto): it can then fit no worse.
@@ -560,50 +556,3 @@ def _validate(chosen: ModelFit, t: TrialData, joint: str, options: _Options) -> 
     report = _trial_report(t, problems[0], np.asarray(fit.blocks[0].position), fine[0], parts[0])
     report.pop("_errors")
     return report
-
-
-# -- MODEL.json --------------------------------------------------------------------------------
-
-
-def result_document(result: IdentifyResult) -> dict[str, Any]:
-    """MODEL.json: readable by `diffsim.load_model` and `diffsim simulate`."""
-    fit = result.chosen
-    parameters = {}
-    for name, value in fit.values.items():
-        std = fit.std[name]
-        entry = {
-            "value": value,
-            "unit": parameter_unit(name, result.joint),
-            "std": std,
-            "ci95": [value - Z95 * std, value + Z95 * std],
-        }
-        if fit.bootstrap and name in fit.bootstrap:
-            entry["bootstrap"] = dict(fit.bootstrap[name])
-            entry["ci95"] = list(fit.bootstrap[name]["ci95"])
-        if name in fit.fixed:
-            entry["fixed"] = True
-        parameters[name] = entry
-    document: dict[str, Any] = {
-        "version": VERSION,
-        "joint": result.joint,
-        "friction": fit.friction,
-        "parameters": parameters,
-        "free": list(fit.names),
-        "correlation": np.asarray(fit.correlation).tolist(),
-        "covariance": np.asarray(fit.covariance).tolist(),
-        "covariance_robust": np.asarray(fit.covariance_robust).tolist(),
-        "uncertainty": fit.uncertainty,
-        "trials": fit.trials,
-        "validation": result.validation,
-        "optimiser": fit.optimiser,
-        "equation_error_start": fit.start,
-        "criteria": {m: f.criteria for m, f in result.fits.items()},
-        "warnings": fit.warnings,
-        "notes": result.notes,
-        "wall_time": result.wall_time,
-    }
-    if result.frequency_response:
-        document["frequency_response"] = result.frequency_response
-    if result.controller is not None:
-        document["controller"] = result.controller
-    return jsonable(document)

@@ -1,0 +1,60 @@
+"""MODEL.json from an `IdentifyResult`: what `diffsim.load_model` and `diffsim simulate` read,
+with the fit's uncertainty, per-trial metrics and the optimiser's account beside it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from diffsim._files import jsonable
+from diffsim._model import VERSION
+from diffsim._units import parameter_unit
+
+from ._identify import IdentifyResult
+
+Z95 = 1.959963984540054  # the normal 97.5 % quantile: ci95 = value +- Z95 std
+
+
+def result_document(result: IdentifyResult) -> dict[str, Any]:
+    """MODEL.json: readable by `diffsim.load_model` and `diffsim simulate`."""
+    fit = result.chosen
+    parameters = {}
+    for name, value in fit.values.items():
+        std = fit.std[name]
+        entry = {
+            "value": value,
+            "unit": parameter_unit(name, result.joint),
+            "std": std,
+            "ci95": [value - Z95 * std, value + Z95 * std],
+        }
+        if fit.bootstrap and name in fit.bootstrap:
+            entry["bootstrap"] = dict(fit.bootstrap[name])
+            entry["ci95"] = list(fit.bootstrap[name]["ci95"])
+        if name in fit.fixed:
+            entry["fixed"] = True
+        parameters[name] = entry
+    document: dict[str, Any] = {
+        "version": VERSION,
+        "joint": result.joint,
+        "friction": fit.friction,
+        "parameters": parameters,
+        "free": list(fit.names),
+        "correlation": np.asarray(fit.correlation).tolist(),
+        "covariance": np.asarray(fit.covariance).tolist(),
+        "covariance_robust": np.asarray(fit.covariance_robust).tolist(),
+        "uncertainty": fit.uncertainty,
+        "trials": fit.trials,
+        "validation": result.validation,
+        "optimiser": fit.optimiser,
+        "equation_error_start": fit.start,
+        "criteria": {m: f.criteria for m, f in result.fits.items()},
+        "warnings": fit.warnings,
+        "notes": result.notes,
+        "wall_time": result.wall_time,
+    }
+    if result.frequency_response:
+        document["frequency_response"] = result.frequency_response
+    if result.controller is not None:
+        document["controller"] = result.controller
+    return jsonable(document)
