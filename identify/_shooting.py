@@ -142,12 +142,12 @@ def _simulate_group(shared, starts, group: Group, param: Parameterisation, layou
     return jax.vmap(one)(*starts, group.inputs, group.gravity, group.torque_window)
 
 
-def _segment_delays(problems, parts, group: Group) -> Float[Array, " segments"]:
-    """Each segment's delay [s] (its trial's; 0 where none is fitted)."""
+def _segment_delays(nuisances: list[dict], group: Group) -> Float[Array, " segments"]:
+    """Each segment's delay [s] from its trial's nuisance values (0 where none is fitted)."""
     return jnp.concatenate(
         [
-            jnp.broadcast_to(problems[i].nuisance(parts[i])["delay"], (count,))
-            for i, _, count in group.members
+            jnp.broadcast_to(jnp.asarray(n["delay"], group.torque_window.dtype), (count,))
+            for n, (_, _, count) in zip(nuisances, group.members, strict=True)
         ]
     )
 
@@ -165,7 +165,7 @@ def positions(x, param: Parameterisation, problems, groups_: tuple[Group, ...], 
             initial_velocity=jnp.concatenate([s["initial_velocity"] for s in starts]),
         )
         if group.has_delay:
-            delays = _segment_delays(problems, parts, group)
+            delays = _segment_delays(starts, group)
             torque = delayed_torque(group.torque_window, delays, group.inputs.sample_period)
             inputs = dataclasses.replace(inputs, torque=torque)
 
@@ -237,7 +237,7 @@ def linearise(x, param: Parameterisation, problems, groups_: tuple[Group, ...], 
         starts = [problems[i].nuisance(parts[i]) for i, _, _ in group.members]
         q0 = jnp.concatenate([s["initial_position"] for s in starts])
         v0 = jnp.concatenate([s["initial_velocity"] for s in starts])
-        delays = _segment_delays(problems, parts, group)
+        delays = _segment_delays(starts, group)
         (position, end), (d_position, d_end) = _simulate_group(
             shared, (q0, v0, delays), group, param, layout
         )
