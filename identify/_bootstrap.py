@@ -3,10 +3,11 @@ not (stick-slip fits).
 
 The Gauss-Newton and HAC covariances (`_covariance`) describe the least-squares estimate to
 first order. A joint that sticks exactly (set-valued Coulomb friction) makes the cost
-non-smooth, and the nonlinear least-squares estimate then carries a bias of the order of its
-standard deviation that grows with the noise (on a synthetic Stribeck chirp plus free swing,
-`stribeck_velocity` high and `coulomb` low in every seed) and scatters more than the
-linearisation says: intervals centred on the estimate miss the truth.
+non-smooth, and the nonlinear least-squares estimate can then carry a bias and scatter more
+than the linearisation says, so intervals centred on the estimate miss the truth. (On the
+synthetic Stribeck chirp plus free swing of the acceptance sweep that was the integrator's
+washboard, gone since reversals are located within a step: the HAC intervals now cover 96 %.
+The bootstrap stays for data whose residual structure the linearisation misdescribes.)
 
 The bootstrap measures both on the fitted model itself. For b = 1..B it builds synthetic
 trials, the fitted model's simulated output plus a moving-block resample of that trial's

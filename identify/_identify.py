@@ -5,9 +5,10 @@ The pipeline, per friction model:
 1. equation error (IDIM-LS, `_equation_error`) on all trials gives the starting values;
 2. output error (`_output_error`) refines them by Levenberg-Marquardt on the simulated
    positions of all trials at once, with per-trial nuisance terms (initial states, segment
-   states for multiple shooting, sensor offsets); a Stribeck fit is restarted along
-   `stribeck_velocity` until no restart lowers the cost (`_multistart`: its cost is a washboard
-   of local minima), and under `friction="auto"` also started from the Coulomb optimum;
+   states for multiple shooting, sensor offsets, optional input delays); a Stribeck fit is
+   restarted along `stribeck_velocity` until no restart lowers the cost (`_multistart`, a
+   safety net against neighbouring local minima: since the integrator locates friction
+   reversals they are rare), and under `friction="auto"` also started from the Coulomb optimum;
 3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
    physical units by the chain rule of the transforms, gives standard deviations, 95 %
    intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it;
@@ -173,8 +174,9 @@ def identify(
             (validation trials too); None for either end keeps it.
         tolerance: Levenberg-Marquardt stops when a step moves every parameter by less than
             this many of its standard deviations (or lowers the cost by < 1e-6 of it).
-        restarts: restart the solver along `stribeck_velocity` (a washboard-shaped cost) until
-            no restart lowers the cost (`_multistart`); False keeps the first optimum.
+        restarts: restart the solver along `stribeck_velocity` until no restart lowers the
+            cost (`_multistart`, a guard against neighbouring local minima); False keeps the
+            first optimum.
         bootstrap: B > 0 replaces the chosen model's std and ci95 by those of a residual
             bootstrap of B refits (`_bootstrap`; 8 refits, with restarts, take about 4 fits'
             time) and reports its bias estimate; 0 keeps the HAC intervals.
