@@ -73,7 +73,9 @@ MCMC_AND_TUNING = textwrap.dedent(
 
     # -- posterior-robust tuning: 10 samples (padded to 12)
     import tune
-    from tune._optimise import _Options, _objective, _Problem, _spread, batch_joints
+    from tune._optimise import batch_joints
+    from tune._problem import Problem, Static, terms
+    from tune._verify import spread as _spread
     joint = ds.Joint(inertia=0.07, damping=0.42)
     rng = np.random.default_rng(1)
     samples = np.stack([rng.normal(0.42, 0.03, 10), rng.normal(0.07, 0.003, 10)], axis=1)
@@ -82,23 +84,26 @@ MCMC_AND_TUNING = textwrap.dedent(
     joints = batch_joints(joint, samples, names)
     def problem(mesh):
         spread, weights = _spread(joints, True, mesh)
-        return _Problem(spread, weights, task, jnp.array([800.0, 0.4]), jnp.array([0.4, 0.4]),
-                        jnp.asarray(0.3), (jnp.zeros(2), jnp.ones(2)), jnp.asarray(0.0))
-    opts = _Options("pd", (100.0, 1000.0, 10000.0), 1e3)
+        return Problem(spread, weights, task, jnp.array([800.0, 0.4]), jnp.array([0.4, 0.4]),
+                       jnp.asarray(0.3), (jnp.zeros(2), jnp.ones(2)), jnp.asarray(1.0))
+    opts = Static("pd", tune.StabilityRequirement(), 0.9, 10, float("inf"), float("inf"))
     x = jnp.array([0.4, 0.1])
     p4, p1 = problem(batch_mesh()), problem(ONE)
     assert len(jax.tree.leaves(p4.joints)[0].sharding.device_set) == 4
     assert jax.tree.leaves(p4.joints)[0].shape[0] == 12 and float(jnp.sum(p4.weights)) == 10
     # The problem is an argument, never a closed-over constant (as across hosts it must be).
-    value_and_grad = jax.jit(lambda x, p: jax.value_and_grad(_objective(p, opts))(x))
+    value_and_grad = jax.jit(lambda x, p: jax.value_and_grad(lambda y: terms(y, p, opts)[0])(x))
+    constraint = jax.jit(lambda x, p: terms(x, p, opts)[1])
+    np.testing.assert_allclose(constraint(x, p4), constraint(x, p1), rtol=1e-12)
     (v4, g4), (v1, g1) = value_and_grad(x, p4), value_and_grad(x, p1)
     np.testing.assert_allclose(float(v4), float(v1), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(g4), np.asarray(g1), rtol=1e-12)
     # The padded, weighted mean is the plain mean over the 10 samples.
     pd = tune.build_controller("pd", {"kp": x[0] * 800.0, "kd": x[1] * 0.4})
     plain = jnp.mean(jax.vmap(lambda j: tune.evaluate(j, pd, task)["objective"])(joints))
-    assert float(v1) >= float(plain) - 1e-15  # the mean over 10 samples (+ a penalty >= 0)
-    tuned = [tune.tune(joint, task, samples=samples, names=names, margin=0.02, maxiter=8, mesh=m)
+    np.testing.assert_allclose(float(v1), float(plain), rtol=1e-12)  # the mean over 10 samples
+    tuned = [tune.tune(joint, task, samples=samples, names=names, mesh=m,
+                       constraints=tune.Constraints(margin=0.02), solver=tune.Solver(maxiter=8))
              for m in (None, ONE)]
     for k in tuned[1].gains:
         np.testing.assert_allclose(tuned[0].gains[k], tuned[1].gains[k], rtol=1e-10)

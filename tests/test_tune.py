@@ -45,7 +45,9 @@ def test_tracking_gains_are_safe_in_a_fresh_simulation_and_beat_the_baseline():
     task = tune.Task(
         tune.default_reference(RATE, duration=0.6), "track", torque_limit=20.0, substeps=2
     )
-    result = tune.tune(joint, task, structure="friction_feedforward", margin=0.04)
+    result = tune.tune(
+        joint, task, structure="friction_feedforward", constraints=tune.Constraints(margin=0.04)
+    )
     g = result.gains
     print(
         "tuned",
@@ -78,7 +80,7 @@ def _impedance_kd(damping):
     task = tune.Task(
         tune.impedance_chirp(RATE, 5.0, duration=0.6), "impedance", 100.0, 0.5, substeps=2
     )
-    result = tune.tune(joint, task, margin=0.01)
+    result = tune.tune(joint, task, constraints=tune.Constraints(margin=0.01))
     assert result.performance["impedance_error"] < result.baseline_performance["impedance_error"]
     return result
 
@@ -100,7 +102,12 @@ def test_robust_constraints_hold_for_99_percent_of_samples():
     samples = np.stack([damping, rng.normal(0.07, 0.003, size=200)], axis=1)
     task = tune.Task(tune.default_reference(RATE, duration=0.5), "track", substeps=2)
     result = tune.tune(
-        joint, task, samples=samples, names=("damping", "inertia"), margin=0.02, maxiter=40
+        joint,
+        task,
+        samples=samples,
+        names=("damping", "inertia"),
+        constraints=tune.Constraints(margin=0.02),
+        solver=tune.Solver(maxiter=40),
     )
     r = result.robust
     assert r["samples"] == 200

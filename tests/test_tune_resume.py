@@ -28,9 +28,8 @@ def _tune(**options):
         structure="friction_feedforward",
         samples=SAMPLES,
         names=NAMES,
-        margin=0.04,
-        say=lambda _: None,
-        **options,
+        constraints=tune.Constraints(margin=0.04),
+        solver=tune.Solver(**options),
     )
 
 
@@ -45,7 +44,7 @@ def test_resumed_tuning_equals_an_uninterrupted_run(tmp_path):
     resumed = _tune(maxiter=12, checkpoint=path, checkpoint_every=3, resume=True)
     assert resumed.optimiser["resumed_from_iteration"] == 7
     assert resumed.gains == whole.gains
-    assert resumed.optimiser["error"] == whole.optimiser["error"]
+    assert resumed.optimiser["residual"] == whole.optimiser["residual"]
     assert resumed.performance == pytest.approx(whole.performance, rel=1e-12)
 
 
@@ -61,11 +60,8 @@ def test_resume_refuses_another_problem_or_no_checkpoint(tmp_path):
             structure="friction_feedforward",
             samples=SAMPLES * 1.01,  # another posterior
             names=NAMES,
-            margin=0.04,
-            maxiter=5,
-            checkpoint=path,
-            resume=True,
-            say=lambda _: None,
+            constraints=tune.Constraints(margin=0.04),
+            solver=tune.Solver(maxiter=5, checkpoint=path, resume=True),
         )
     path.write_bytes(b"PK\x03\x04 not an npz")
     with pytest.raises(diffsim.InputError, match="not a readable checkpoint"):

@@ -16,12 +16,12 @@ from tune._walking import (
     STATES,
     _space,
     central_difference_gradient,
-    gains_from_document,
     leg_joints,
     tune_walking,
     walking_constraints,
     walking_errors,
 )
+from tune._walking_document import gains_from_document
 
 T = 1e-3
 B = 0.4169  # Elery's drive damping [N m s/rad], knee and ankle

@@ -1,7 +1,8 @@
 """tune: impedance gains a clinician can trust.
 
 Passivity (Colgate and Schenkel) and coupled stability (Elery Appendix B) of sampled PD laws,
-and gain tuning by projected gradient through `diffsim.simulate`, robust over a posterior.
+and gain tuning through `diffsim.simulate` with every limit a constraint (an augmented
+Lagrangian around a projected gradient), robust over a posterior.
 """
 
 from ._check import check_gains as check_gains
@@ -14,14 +15,21 @@ from ._objectives import evaluate as evaluate
 from ._objectives import gain_unit as gain_unit
 from ._objectives import impedance_chirp as impedance_chirp
 from ._objectives import rendered_impedance as rendered_impedance
-from ._optimise import HUMAN_STIFFNESS as HUMAN_STIFFNESS
+from ._document import gains_document as gains_document
+from ._loop import SampledLoop as SampledLoop
+from ._loop import StabilityRequirement as StabilityRequirement
 from ._optimise import TunedGains as TunedGains
 from ._optimise import batch_joints as batch_joints
 from ._optimise import default_baseline as default_baseline
-from ._optimise import gains_document as gains_document
-from ._optimise import project_halfspace_box as project_halfspace_box
+from ._optimise import default_bounds as default_bounds
+from ._optimise import default_targets as default_targets
 from ._optimise import tune as tune
-from ._optimise import verify as verify
+from ._options import HUMAN_STIFFNESS as HUMAN_STIFFNESS
+from ._options import Constraints as Constraints
+from ._options import Solver as Solver
+from ._options import default_margin as default_margin
+from ._projection import project_halfspace_box as project_halfspace_box
+from ._verify import verify as verify
 from ._passivity import is_passive as is_passive
 from ._passivity import passivity_limit as passivity_limit
 from ._passivity import passivity_margin as passivity_margin

@@ -1,6 +1,7 @@
 """check_gains: passivity and coupled stability of given PD gains on a joint, in one answer.
 
-This is what `diffsim passivity` prints; it is also the report's table.
+This is what `diffsim passivity` prints; it is also the report's table. The maths is
+`SampledLoop`'s, as in the tuner and the region plot.
 """
 
 from __future__ import annotations
@@ -11,19 +12,15 @@ from typing import Any
 
 import diffsim
 
-from ._passivity import is_passive, passivity_limit, passivity_margin
-from ._stability import margins, stability_limit
+from ._loop import SampledLoop
+from ._options import HUMAN_STIFFNESS
+from ._passivity import is_passive
 
 
 def delay_samples(joint: diffsim.Joint, sample_period: float, delay: float = 0.0) -> int:
     """The joint's drive delay plus an extra input delay [s], in whole controller samples;
-    `InputError` if the extra delay is not a whole number of samples."""
-    extra = delay / sample_period
-    if delay < 0 or abs(extra - round(extra)) > 1e-6:
-        raise diffsim.InputError(
-            f"--delay {delay} s is not a whole number of sample periods ({sample_period} s)"
-        )
-    return joint.drive.delay + int(round(extra))
+    `InputError` naming 'delay' if the extra delay is not a whole number of samples."""
+    return SampledLoop.from_joint(joint, sample_period, delay=delay).delay_samples
 
 
 def check_gains(
@@ -33,7 +30,7 @@ def check_gains(
     kp: float | None = None,
     kd: float = 0.0,
     delay: float = 0.0,
-    human_stiffness: Sequence[float] = (100.0, 1000.0, 10000.0),
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
     human_damping: float = 0.0,
     quantisation: float | None = None,
 ) -> dict[str, Any]:
@@ -51,26 +48,19 @@ def check_gains(
         {"passive", "stable" (None without kp), "kp_limit_passive", "passivity_margin",
          "kp_limit_stable": {K_h: ...}, "margins": {K_h: {...}}, and the inputs used}.
     """
-    d = delay_samples(joint, sample_period, delay)
-    total_delay = d * sample_period
-    b = float(joint.total_damping)
-    inertia = float(joint.total_inertia)
+    loop = SampledLoop.from_joint(joint, sample_period, delay=delay, human_damping=human_damping)
     coulomb = float(joint.coulomb + joint.reflected_coulomb)
-    limit = float(
-        passivity_limit(
-            b, sample_period, kd, delay=total_delay, quantisation=quantisation, coulomb=coulomb
-        )
-    )
+    limit = float(loop.passivity_limit(kd, quantisation=quantisation, coulomb=coulomb))
     answer: dict[str, Any] = {
         "passive": None,
         "stable": None,
         "kp_limit_passive": limit,
         "kd": kd,
         "kp": kp,
-        "damping": b,
-        "inertia": inertia,
+        "damping": float(loop.damping),
+        "inertia": float(loop.inertia),
         "sample_period": sample_period,
-        "delay_samples": d,
+        "delay_samples": loop.delay_samples,
         "human_damping": human_damping,
         "quantisation": quantisation,
         "kp_limit_stable": {},
@@ -78,35 +68,20 @@ def check_gains(
     }
     for kh in human_stiffness:
         key = f"{kh:g}"
-        k_stable = float(
-            stability_limit(
-                kd,
-                inertia,
-                b,
-                sample_period,
-                human_stiffness=kh,
-                human_damping=human_damping,
-                delay_samples=d,
-            )
-        )
+        k_stable = float(loop.stability_limit(kd, kh))
         answer["kp_limit_stable"][key] = k_stable if math.isfinite(k_stable) else None
         if kp is not None:
-            answer["margins"][key] = margins(
-                kp,
-                kd,
-                inertia,
-                b,
-                sample_period,
-                human_stiffness=kh,
-                human_damping=human_damping,
-                delay_samples=d,
-            )
+            answer["margins"][key] = loop.margins(kp, kd, kh)
     if kp is not None:
         answer["passive"] = is_passive(
-            kp, kd, b, sample_period, delay_samples=d, quantisation=quantisation, coulomb=coulomb
+            kp,
+            kd,
+            float(loop.damping),
+            sample_period,
+            delay_samples=loop.delay_samples,
+            quantisation=quantisation,
+            coulomb=coulomb,
         )
-        answer["passivity_margin"] = float(
-            passivity_margin(kp, kd, b, sample_period, delay=total_delay)
-        )
+        answer["passivity_margin"] = float(loop.passivity_margin(kp, kd))
         answer["stable"] = all(m["spectral_radius"] < 1 for m in answer["margins"].values())
     return answer

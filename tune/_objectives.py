@@ -6,9 +6,12 @@ Two tasks:
 - `impedance`: render a target stiffness k* and damping c* to an external torque; a torque
   chirp is applied with the reference held at zero, and a least-squares fit of
   tau_ext = J_r ddq + c_r dq + k_r q to the simulated motion gives the rendered stiffness
-  k_r and damping c_r; the cost is the relative error sqrt(((k_r - k*)/k*)^2 + ((c_r - c*)/c*)^2).
+  k_r and damping c_r; the cost is the squared relative error ((k_r - k*)/k*)^2 +
+  ((c_r - c*)/c*)^2 (smooth at its zero, where the root is not: the optimiser can reach a
+  stationary point), reported beside its root `impedance_error`.
 
-Torque and velocity limits enter both as smooth quadratic penalties on the excess.
+The objective is the cost and nothing else: torque and velocity limits are constraints of the
+optimisation (`tune._problem`), their peaks are reported here.
 """
 
 from __future__ import annotations
@@ -133,25 +136,15 @@ def rendered_impedance(
     return coef[0], coef[1], coef[2]
 
 
-def _excess(values: Float[Array, " time"], limit: float) -> Scalar:
-    if math.isinf(limit):
-        return jnp.zeros((), values.dtype)
-    return jnp.mean(jnp.maximum(jnp.abs(values) / limit - 1.0, 0.0) ** 2)
-
-
 def evaluate(
     joint: diffsim.Joint, controller: C.AbstractController, task: Task
 ) -> dict[str, Scalar]:
-    """Simulate the task once and return every term: `objective` (cost + penalties), the task's
-    metrics, and peak torque and velocity."""
+    """Simulate the task once and return every term: `objective` (= `cost`, what the tuner
+    minimises), the task's metrics, and peak torque and velocity."""
     trajectory = diffsim.simulate(joint, controller, task.inputs, substeps=task.substeps)
-    penalty = _excess(trajectory.command, task.torque_limit) + _excess(
-        trajectory.velocity, task.velocity_limit
-    )
     out = {
         "peak_torque": jnp.max(jnp.abs(trajectory.command)),
         "peak_velocity": jnp.max(jnp.abs(trajectory.velocity)),
-        "penalty": penalty,
     }
     if task.kind == "track":
         error = trajectory.position - task.inputs.reference
@@ -160,10 +153,9 @@ def evaluate(
     else:
         external = task.inputs.external
         k, c, inertia = rendered_impedance(trajectory, external, task.inputs.sample_period)
-        cost = jnp.sqrt(
-            ((k - task.target_stiffness) / task.target_stiffness) ** 2
-            + ((c - task.target_damping) / task.target_damping) ** 2
-        )
+        cost = ((k - task.target_stiffness) / task.target_stiffness) ** 2 + (
+            (c - task.target_damping) / task.target_damping
+        ) ** 2
         # What the human would feel beyond the target impedance (the link inertia stays).
         acceleration = jnp.gradient(trajectory.velocity, task.inputs.sample_period)
         ideal = (
@@ -175,12 +167,18 @@ def evaluate(
             rendered_stiffness=k,
             rendered_damping=c,
             rendered_inertia=inertia,
-            impedance_error=cost,
+            impedance_error=jnp.sqrt(cost),
             rmse=jnp.sqrt(jnp.mean((external - ideal) ** 2)),
             cost=cost,
         )
-    out["objective"] = out["cost"] + penalty
+    out["objective"] = out["cost"]
     return out
+
+
+OBJECTIVE_NAMES = {
+    "track": "tracking RMSE [rad or m]",
+    "impedance": "squared relative impedance error ((k-k*)/k*)^2 + ((c-c*)/c*)^2",
+}
 
 
 def trajectory(joint: diffsim.Joint, controller: C.AbstractController, task: Task):

@@ -9,48 +9,24 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._stability import stability_limit
+from ._loop import SampledLoop
+from ._options import HUMAN_STIFFNESS
 
 
-def stability_boundary(
-    kd: np.ndarray,
-    inertia: float,
-    damping: float,
-    sample_period: float,
-    *,
-    human_stiffness: float,
-    human_damping: float = 0.0,
-    delay_samples: int = 0,
-) -> np.ndarray:
-    """K_p,max [N m/rad] at each K_d [N m s/rad] (vmap of `stability_limit`)."""
-    limit = jax.vmap(
-        lambda d: stability_limit(
-            d,
-            inertia,
-            damping,
-            sample_period,
-            human_stiffness=human_stiffness,
-            human_damping=human_damping,
-            delay_samples=delay_samples,
-        )
-    )
-    return np.asarray(limit(jnp.asarray(kd)))
+def stability_boundary(loop: SampledLoop, kd: np.ndarray, human_stiffness: float) -> np.ndarray:
+    """K_p,max [N m/rad] at each K_d [N m s/rad] (`SampledLoop.stability_limit`)."""
+    return np.asarray(loop.stability_limit(jnp.asarray(kd), human_stiffness))
 
 
 def regions_figure(
-    inertia: float,
-    damping: float,
-    sample_period: float,
+    loop: SampledLoop,
     *,
     kp: float | None = None,
     kd: float | None = None,
-    human_stiffness: Sequence[float] = (100.0, 1000.0, 10000.0),
-    human_damping: float = 0.0,
-    delay_samples: int = 0,
+    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
     margin: float = 0.0,
     kd_max: float | None = None,
     title: str | None = None,
@@ -58,7 +34,8 @@ def regions_figure(
     """A matplotlib Figure of the passive region and the stable regions for each K_h.
 
     Args:
-        inertia [kg m^2], damping b [N m s/rad], sample_period T [s]: the joint and its loop.
+        loop: the joint's sampled loop (`SampledLoop.from_joint`: total inertia and damping,
+            tick, delay, human damping), as `diffsim passivity` and `tune` judge it.
         kp, kd: gains to mark (optional).
         human_stiffness: K_h [N m/rad] values, one boundary each.
         margin: passivity margin delta drawn as a second, dashed line.
@@ -66,17 +43,16 @@ def regions_figure(
     """
     from matplotlib.figure import Figure
 
-    period = sample_period
-    delay = delay_samples * period
+    damping = float(loop.damping)
     top = kd_max or max(3 * damping, 1.5 * (kd or 0.0), 1e-3)
     kd_grid = np.linspace(0.0, top, 121)
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    passive = np.maximum((damping - kd_grid) / (period / 2 + delay), 0.0)
+    passive = np.maximum(np.asarray(loop.passivity_limit(kd_grid)), 0.0)
     ax.fill_betweenx(kd_grid, 0, passive, color="tab:green", alpha=0.25, label="passive")
     if margin > 0:
         ax.plot(
-            np.maximum((damping - margin - kd_grid) / (period / 2 + delay), 0.0),
+            np.maximum(np.asarray(loop.passivity_limit(kd_grid, margin=margin)), 0.0),
             kd_grid,
             "g--",
             lw=1,
@@ -84,15 +60,7 @@ def regions_figure(
         )
     right = float(np.max(passive))
     for kh in human_stiffness:
-        boundary = stability_boundary(
-            kd_grid,
-            inertia,
-            damping,
-            period,
-            human_stiffness=kh,
-            human_damping=human_damping,
-            delay_samples=delay_samples,
-        )
+        boundary = stability_boundary(loop, kd_grid, kh)
         finite = np.isfinite(boundary)
         ax.plot(
             boundary[finite],
@@ -109,6 +77,7 @@ def regions_figure(
     ax.set_ylim(0, top)
     ax.set_xlabel("K_p [N m/rad]")
     ax.set_ylabel("K_d [N m s/rad]")
+    period = loop.sample_period
     ax.set_title(title or f"b = {damping:.3g} N m s/rad, T = {period * 1e3:g} ms")
     ax.legend(fontsize="small", loc="best")
     return fig

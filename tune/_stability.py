@@ -66,8 +66,13 @@ def characteristic_polynomial(
     human_stiffness: ArrayLike = 0.0,
     human_damping: ArrayLike = 0.0,
     delay_samples: int = 0,
+    rotation: float = 0.0,
 ) -> Float[Array, " d+4"]:
-    """Coefficients (highest power first) of the closed loop's characteristic polynomial."""
+    """Coefficients (highest power first) of the closed loop's characteristic polynomial.
+
+    `rotation` psi [rad] multiplies the controller by e^{-j psi} (complex coefficients): the
+    loop stays stable for every psi up to its phase margin, which is how the tuner requires one.
+    """
     (n1, n0), (a1, a0) = discrete_plant(
         inertia, damping, sample_period, human_stiffness, human_damping
     )
@@ -76,6 +81,12 @@ def characteristic_polynomial(
     zeros = jnp.zeros(delay_samples + 1, dtype=n1.dtype)
     open_part = jnp.concatenate([jnp.stack([jnp.ones_like(a1), a1, a0]), zeros])
     feedback = jnp.stack([c1 * n1, c1 * n0 + c0 * n1, c0 * n0])
+    if rotation:
+        # Strict promotion: lift to the matching complex dtype explicitly.
+        open_part = jax.lax.complex(open_part, jnp.zeros_like(open_part))
+        one = jnp.ones_like(feedback[0])
+        turn = jax.lax.complex(np.cos(rotation) * one, -np.sin(rotation) * one)
+        feedback = jax.lax.complex(feedback, jnp.zeros_like(feedback)) * turn
     return open_part.at[-3:].add(feedback)
 
 

@@ -51,12 +51,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import leg
-from diffsim._files import jsonable
 
-from ._optimise import HUMAN_STIFFNESS, project_halfspace_box
-from ._passivity import passivity_margin
-from ._stability import margins as stability_margins
-from ._stability import spectral_radius
+from ._loop import SampledLoop
+from ._options import HUMAN_STIFFNESS, default_margin
+from ._projection import project_halfspace_box
 
 STATES = leg.STATES[:4]  # rows of WalkingGains.stiffness / damping
 JOINTS = ("knee", "ankle")
@@ -140,12 +138,9 @@ class _Space:
 
 def _space(joints: leg.LegJoints, table, sample_period: float, margin: float) -> _Space:
     """Boxes K_p in [0, passive limit at K_d = 0], K_d in [0, b - delta] per joint."""
-    b, lag = [], []
-    for name in JOINTS:
-        joint = getattr(joints, name)
-        b.append(float(joint.total_damping))
-        lag.append(sample_period / 2 + joint.drive.delay * sample_period)
-    b, lag = np.array(b), np.array(lag)
+    loops = [SampledLoop.from_joint(getattr(joints, name), sample_period) for name in JOINTS]
+    b = np.array([float(loop.damping) for loop in loops])
+    lag = np.array([loop.lag for loop in loops])
     room = b - margin
     if not np.all(room > 0):
         from diffsim import InputError
@@ -165,27 +160,10 @@ def _space(joints: leg.LegJoints, table, sample_period: float, margin: float) ->
     return _Space(kp_max, kd_max, a, c, lower, upper, table)
 
 
-LINK_PARAMETERS = ("inertia", "gravity", "gravity_angle")  # MuJoCo's links carry these
-
-
 def leg_joints(model, path=None) -> leg.LegJoints:
-    """The leg's joints with a model file's joint at the knee: Elery's knee actuator
-    (`leg.elery_joints`) with the parameters the file names and its friction model, except
-    the link's inertia and gravity (MuJoCo's shank and foot carry those); Elery's ankle.
-
-    `InputError` for a drive delay (the leg does not model one)."""
-    import diffsim
-    from diffsim._model import joint_parameters
-
-    if model.joint.drive.delay:
-        raise diffsim.InputError(
-            "parameter 'delay': the walking leg does not model a drive delay", path=path
-        )
-    names = [n for n in model.document.get("parameters", {}) if n not in LINK_PARAMETERS]
-    joints = leg.elery_joints()
-    knee = diffsim.replace(joints.knee, **joint_parameters(model.joint, names))
-    knee = dataclasses.replace(knee, friction=model.joint.friction)
-    return dataclasses.replace(joints, knee=knee)
+    """The leg's joints with a model file's joint at the knee (`diffsim.leg.knee_joints`: the
+    one mapping, as `diffsim simulate --trial walking` walks it)."""
+    return leg.knee_joints(model.joint, model.document.get("parameters", {}), path=path)
 
 
 def walking_errors(
@@ -243,24 +221,14 @@ def _with_gradient(value: Callable, gradient: Callable) -> Callable:
 
 def _radii(kp, kd, joints, sample_period, human_stiffness, human_damping):
     """|z|max [..., joint, K_h] for gains kp, kd [..., 2] (columns knee, ankle)."""
-
-    def one(p, d, joint):
-        return jax.vmap(
-            lambda kh: spectral_radius(
-                p,
-                d,
-                joint.total_inertia,
-                joint.total_damping,
-                sample_period,
-                human_stiffness=kh,
-                human_damping=human_damping,
-                delay_samples=joint.drive.delay,
-            )
-        )(jnp.asarray(human_stiffness))
-
-    knee = jnp.vectorize(lambda p, d: one(p, d, joints.knee), signature="(),()->(k)")
-    ankle = jnp.vectorize(lambda p, d: one(p, d, joints.ankle), signature="(),()->(k)")
-    return jnp.stack([knee(kp[..., 0], kd[..., 0]), ankle(kp[..., 1], kd[..., 1])], axis=-2)
+    kh = jnp.asarray(human_stiffness)
+    out = []
+    for j, name in enumerate(JOINTS):
+        loop = SampledLoop.from_joint(
+            getattr(joints, name), sample_period, human_damping=human_damping
+        )
+        out.append(loop.spectral_radius(kp[..., j, None], kd[..., j, None], kh))
+    return jnp.stack(out, axis=-2)
 
 
 def tune_walking(
@@ -304,7 +272,7 @@ def tune_walking(
     reference = leg.load_reference_gait() if reference is None else reference
     table = leg.table_gains(speed, subject)
     if margin is None:
-        margin = 0.1 * min(float(j.total_damping) for j in (joints.knee, joints.ankle))
+        margin = default_margin(min(float(j.total_damping) for j in (joints.knee, joints.ankle)))
     space = _space(joints, table, sample_period, margin)
     trial = leg.walking_trial(
         reference, speed=speed, strides=settle + strides, sample_period=sample_period
@@ -443,12 +411,17 @@ def walking_constraints(
     consecutive states (the worst of `BLEND_POINTS` points on each)."""
     kp, kd = np.asarray(gains.stiffness), np.asarray(gains.damping)
     out: dict[str, Any] = {}
+    loops = {
+        name: SampledLoop.from_joint(
+            getattr(joints, name), sample_period, human_damping=human_damping
+        )
+        for name in JOINTS
+    }
     for s, state in enumerate(STATES):
         for j, name in enumerate(JOINTS):
-            joint = getattr(joints, name)
-            b, delay = float(joint.total_damping), joint.drive.delay * sample_period
+            loop = loops[name]
             p, d = float(kp[s, j]), float(kd[s, j])
-            passive = float(passivity_margin(p, d, b, sample_period, delay=delay)) - margin
+            passive = float(loop.passivity_margin(p, d)) - margin
             out[f"passivity.{state}.{name}"] = {
                 "margin": passive,
                 "unit": "N m s/rad",
@@ -457,16 +430,7 @@ def walking_constraints(
             }
             out[f"bound.{state}.{name}"] = {"margin": min(p, d), "ok": min(p, d) >= 0}
             for k in human_stiffness:
-                m = stability_margins(
-                    p,
-                    d,
-                    float(joint.total_inertia),
-                    b,
-                    sample_period,
-                    human_stiffness=k,
-                    human_damping=human_damping,
-                    delay_samples=joint.drive.delay,
-                )
+                m = loop.margins(p, d, k)
                 out[f"stability.{state}.{name}.kh_{k:g}"] = {
                     "human_stiffness": k,
                     "margin": 1.0 - m["spectral_radius"],
@@ -484,7 +448,7 @@ def walking_constraints(
         [(1 - s) * kd[a] + s * kd[b] for a, b in zip(order[:-1], order[1:], strict=True)]
     )
     radii = np.asarray(
-        jax.jit(_radii, static_argnums=(3, 4))(
+        jax.jit(_radii, static_argnums=(3, 4, 5))(
             jnp.asarray(path_kp),
             jnp.asarray(path_kd),
             joints,
@@ -502,68 +466,3 @@ def walking_constraints(
             "points": int(radii.shape[0]),
         }
     return out
-
-
-def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -> dict:
-    """The GAINS.json document (version 1) of a walking tuning: flat `gains` names
-    "STATE.JOINT.kp|kd|theta_d" with units, as `tune.gains_document`'s."""
-
-    doc = {
-        "version": 1,
-        "controller": "walking_fsm",
-        "task": "walking",
-        "speed": result.speed,
-        "sample_rate": 1.0 / result.sample_period,
-        "gains": _named(result.gains),
-        "baseline": _named(result.table),
-        "start": _named(result.start),
-        "timing": {
-            n: {"value": float(getattr(result.gains, n)), "unit": "rad" if "angle" in n else "s"}
-            for n in (
-                "mid_stance_angle",
-                "push_off_angle",
-                "push_off_time",
-                "swing_time",
-                "touchdown_time",
-                "transition_time",
-            )
-        },
-        "constraints": result.constraints,
-        "baseline_constraints": result.table_constraints,
-        "performance": result.performance,
-        "baseline_performance": result.table_performance,
-        "start_performance": result.start_performance,
-        "optimiser": result.optimiser,
-    }
-    doc.update(extra or {})
-    return jsonable(doc)
-
-
-def _named(gains: leg.WalkingGains) -> dict[str, dict[str, Any]]:
-    kp, kd = np.asarray(gains.stiffness), np.asarray(gains.damping)
-    theta = np.asarray(gains.equilibrium)
-    out = {}
-    for s, state in enumerate(STATES):
-        for j, name in enumerate(JOINTS):
-            out[f"{state}.{name}.kp"] = {"value": float(kp[s, j]), "unit": "N m/rad"}
-            out[f"{state}.{name}.kd"] = {"value": float(kd[s, j]), "unit": "N m s/rad"}
-            if s < 2:
-                out[f"{state}.{name}.theta_d"] = {"value": float(theta[s, j]), "unit": "rad"}
-    return out
-
-
-def gains_from_document(document: dict) -> leg.WalkingGains:
-    """The tuned `WalkingGains` back from a walking GAINS.json document."""
-    speed = float(document["speed"])
-    g = document["gains"]
-    kp = [[g[f"{s}.{j}.kp"]["value"] for j in JOINTS] for s in STATES]
-    kd = [[g[f"{s}.{j}.kd"]["value"] for j in JOINTS] for s in STATES]
-    theta = [[g[f"{s}.{j}.theta_d"]["value"] for j in JOINTS] for s in STATES[:2]]
-    timing = {n: v["value"] for n, v in document["timing"].items()}
-    return leg.table_gains(
-        speed,
-        stiffness=np.array(kp),
-        damping=np.array(kd),
-        equilibrium=np.array(theta),
-        **timing,
-    )

@@ -83,8 +83,15 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         check_writable(args.output, force=args.force)
     kp, kd = _gains(args, model)
+    from tune import SampledLoop, regions_figure
     from tune._check import check_gains
 
+    try:
+        loop = SampledLoop.from_joint(
+            model.joint, 1.0 / rate, delay=args.delay, human_damping=args.human_damping
+        )
+    except InputError as e:  # the library names the parameter; the user typed the flag
+        raise InputError(str(e).replace("parameter 'delay':", f"--delay {args.delay}:")) from None
     answer = check_gains(
         model.joint,
         1.0 / rate,
@@ -96,18 +103,7 @@ def run(args: argparse.Namespace) -> int:
         quantisation=args.quantisation,
     )
     if args.output:
-        from tune import regions_figure
-
-        figure = regions_figure(
-            answer["inertia"],
-            answer["damping"],
-            1.0 / rate,
-            kp=kp,
-            kd=kd,
-            human_stiffness=args.human_stiffness,
-            human_damping=args.human_damping,
-            delay_samples=answer["delay_samples"],
-        )
+        figure = regions_figure(loop, kp=kp, kd=kd, human_stiffness=args.human_stiffness)
         with atomic_open(args.output, "wb", force=args.force) as f:
             figure.savefig(f, format="png", dpi=120)
     if args.json:

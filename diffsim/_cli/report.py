@@ -35,25 +35,37 @@ def _samples(model_path, document: dict):
         raise InputError(f"not a readable samples file ({e})", path=path) from None
 
 
-def _gains(path, document: dict):
+def regions_loop(document: dict, gains: dict, model_path=None):
+    """The `tune.SampledLoop` the report's region plot draws: the model's joint (total inertia
+    and damping, motor terms reflected through the gear, its drive delay) at the gains' rate,
+    as `diffsim passivity` and `tune` judge it; None without a K_p or a rate."""
+    kp = gains.get("gains", {}).get("kp", {}).get("value")
+    rate = gains.get("sample_rate")
+    if kp is None or not rate:
+        return None
+    import tune
+
+    from .._model import parse_model
+
+    return tune.SampledLoop.from_joint(parse_model(document, path=model_path).joint, 1.0 / rate)
+
+
+def _gains(path, document: dict, model_path=None):
     from identify._report import gains_section
 
     from .._files import read_json
 
     gains = _check_gains(read_json(path, "gains"), path)
-    values = {n: e.get("value") for n, e in document["parameters"].items()}
-    kp = gains.get("gains", {}).get("kp", {}).get("value")
-    kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
-    rate = gains.get("sample_rate")
+    loop = regions_loop(document, gains, model_path)
     regions = None
-    if kp is not None and rate and values.get("inertia") and values.get("damping") is not None:
+    if loop is not None:
+        kp = gains["gains"]["kp"]["value"]
+        kd = gains["gains"].get("kd", {}).get("value", 0.0)
 
         def regions():
             import tune
 
-            return tune.regions_figure(
-                values["inertia"], values["damping"], 1.0 / rate, kp=kp, kd=kd
-            )
+            return tune.regions_figure(loop, kp=kp, kd=kd)
 
     return gains_section(gains, regions)
 
@@ -89,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     parse_model(document, path=args.model)  # the same checks as every other reader's
     from identify._report import model_report
 
-    gains = _gains(args.gains, document) if args.gains else None
+    gains = _gains(args.gains, document, args.model) if args.gains else None
     html = model_report(document, samples=_samples(args.model, document), gains=gains)
     with atomic_open(args.output, "w", force=args.force) as f:
         f.write(html)

@@ -160,24 +160,12 @@ def _walking(args):
         raise InputError(f"the walking leg is not available ({e})") from None
     kwargs = {"speed": args.speed, "strides": args.strides}
     if args.model:
-        kwargs["joints"] = _walking_joints(_model(args).joint, args.model)
+        kwargs["joints"] = _walking_joints(_model(args), args.model)
     return simulate_walking(**kwargs)
 
 
-# What a model file sets at the walking leg's knee: its friction. The inertia and gravity are
-# the leg's own (MuJoCo links plus Elery et al.'s drive), so a model file of the free-swinging
-# knee (inertia: links + drive) describes the same joint.
-WALKING_KNEE_FIELDS = ("damping", "coulomb", "static", "stribeck_velocity", "offset")
+def _walking_joints(model, path):
+    """The leg with the model file's knee (`diffsim.leg.knee_joints`, as `tune` walks it)."""
+    from ..leg import knee_joints
 
-
-def _walking_joints(joint, path):
-    from .._errors import InputError
-    from ..leg import elery_joints
-
-    if joint.kind != "rotary":
-        raise InputError("the walking leg's knee is rotary; the model is prismatic", path=path)
-    if joint.friction == "lugre":
-        raise InputError("the walking leg models friction by its steady state: use "
-                         "viscous, coulomb or stribeck, not lugre", path=path)  # fmt: skip
-    fields = {n: getattr(joint, n) for n in WALKING_KNEE_FIELDS}
-    return elery_joints(friction=joint.friction, **fields)
+    return knee_joints(model.joint, model.document.get("parameters", {}), path=path)

@@ -4,9 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+import sys
+
 from .passivity import floats
 
 HELP = "tune PD / feed-forward / admittance gains through the simulator (passive, stable, robust)"
+
+# Exit codes: 0 gains found that meet every constraint; 2 bad input; 3 infeasible (no gains
+# found that meet every constraint: one line names the worst one).
+INFEASIBLE = 3
 
 STRUCTURES = ("pd", "friction_feedforward", "admittance")
 
@@ -38,6 +44,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--human-stiffness", type=floats, default=[100.0, 1000.0, 10000.0], metavar="K1,K2,..."
     )
     parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
+    parser.add_argument(
+        "--min-phase-margin",
+        type=float,
+        default=30.0,
+        metavar="DEG",
+        help="required phase margin against each human stiffness [deg] (default %(default)g)",
+    )
+    parser.add_argument(
+        "--min-gain-margin",
+        type=float,
+        default=6.0,
+        metavar="DB",
+        help="required gain margin against each human stiffness [dB] (default %(default)g)",
+    )
+    parser.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="write GAINS.json even when no gains meet every constraint (exit 3 all the same)",
+    )
     walking = parser.add_argument_group("--task walking (the knee-ankle leg; MODEL.json: the knee)")
     walking.add_argument("--speed", type=float, default=1.1, help="walking speed [m/s]")
     walking.add_argument("--subject", default="able-bodied", choices=("able-bodied", "amputee"))
@@ -76,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from ._rate import controller_rate
 
     rate = controller_rate(model, args.rate, args.model)
-    for name in ("margin", "target_stiffness", "target_damping", "amplitude"):
+    for name in ("margin", "target_stiffness", "target_damping", "amplitude", "min_gain_margin"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value >= 0):
             raise InputError(f"--{name.replace('_', '-')} {value} must be a finite number >= 0")
@@ -99,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not value > 0:
             raise InputError(f"--{name.replace('_', '-')} {value} must be > 0")
+    if not 0 <= args.min_phase_margin < 180:
+        raise InputError(f"--min-phase-margin {args.min_phase_margin} must be in [0, 180) deg")
 
     import tune
     from tune._posterior import load_posterior
@@ -109,7 +136,20 @@ def run(args: argparse.Namespace) -> int:
     samples = names = None
     if args.posterior:
         samples, names = load_posterior(args.posterior)
-    margin = 0.1 * float(joint.total_damping) if args.margin is None else args.margin
+    constraints = tune.Constraints(
+        margin=args.margin,
+        stability=tune.StabilityRequirement(
+            human_stiffness=tuple(args.human_stiffness),
+            min_gain_margin_db=args.min_gain_margin,
+            min_phase_margin_deg=args.min_phase_margin,
+        ),
+    )
+    solver = tune.Solver(
+        maxiter=args.maxiter,
+        checkpoint=checkpoint,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+    )
     result = tune.tune(
         joint,
         task,
@@ -117,15 +157,12 @@ def run(args: argparse.Namespace) -> int:
         baseline=baseline,
         samples=samples,
         names=names,
-        margin=margin,
-        human_stiffness=args.human_stiffness,
-        human_damping=args.human_damping,
-        maxiter=args.maxiter,
-        checkpoint=checkpoint,
-        checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
+        constraints=constraints,
+        solver=solver,
+        progress=print,
     )
     _check_finite(result, joint)
+    feasible = result.status == "feasible"
     document = tune.gains_document(
         result,
         extra={
@@ -137,9 +174,30 @@ def run(args: argparse.Namespace) -> int:
             else None,
         },
     )
+    _print(result)
+    if not feasible:
+        name, margin = result.binding
+        written = f"written to {args.output} (--allow-infeasible)" if args.allow_infeasible else (
+            "nothing written (--allow-infeasible writes them)"
+        )
+        if args.allow_infeasible:
+            write_json(args.output, document, force=args.force)
+        print(
+            f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
+            f"violation found: {name} misses by {-margin:.4g} ({_unit(result, name)}); {written}",
+            file=sys.stderr,
+        )
+        return INFEASIBLE
     write_json(args.output, document, force=args.force)
-    _print(result, args.output)
+    print(f"tuned {result.structure} gains for task {result.task} -> {args.output}")
     return 0
+
+
+def _unit(result, name) -> str:
+    entry = result.constraints.get(name.split(" ")[0], {})
+    if name.endswith("(share of samples)"):
+        return "share of samples"
+    return entry.get("unit") or ("N m" if name == "torque_limit" else "rad/s" if name == "velocity_limit" else "")
 
 
 def _check_finite(result, joint) -> None:
@@ -185,7 +243,6 @@ def _task(args, joint, rate):
         "velocity_limit": math.inf if args.velocity_limit is None else args.velocity_limit,
         "substeps": args.substeps,
     }
-    b, period = float(joint.total_damping), 1.0 / rate
     if args.task == "track":
         if args.reference:
             inputs = _reference(args.reference, args.trial, rate)
@@ -193,9 +250,9 @@ def _task(args, joint, rate):
             amplitude = 0.3 if args.amplitude is None else args.amplitude
             inputs = tune.default_reference(rate, duration=args.duration, amplitude=amplitude)
         return tune.Task(inputs, "track", **limits)
-    # Defaults inside the passive set: a quarter of the passive stiffness, 1.25 b.
-    k_star = args.target_stiffness or 0.25 * 2 * b / period
-    c_star = args.target_damping or 1.25 * b
+    k_default, c_default = tune.default_targets(joint, 1.0 / rate)
+    k_star = args.target_stiffness or k_default
+    c_star = args.target_damping or c_default
     if not (k_star > 0 and c_star > 0):
         from .._errors import InputError
 
@@ -238,22 +295,48 @@ def _reference(path, trial_name, rate):
     return trial_inputs(1.0 / rate, reference=reference, initial_position=float(reference[0]))
 
 
-def _print(result, output) -> None:
-    unit = {n: result.gains[n] for n in result.gains}
-    print(f"tuned {result.structure} gains for task {result.task} -> {output}")
-    for name, value in unit.items():
+def _print(result) -> None:
+    """Gains, margins, the objective against the baseline, and the convergence record."""
+    p, q, o = result.performance, result.baseline_performance, result.optimiser
+    mean = "mean_objective" if "mean_objective" in p else "objective"
+    print(f"{result.structure} gains for task {result.task}:")
+    for name, value in result.gains.items():
         print(f"  {name:22s} {value:12.6g}   (baseline {result.baseline[name]:.6g})")
-    p, q = result.performance, result.baseline_performance
     print(
-        f"objective {p['objective']:.6g} (baseline {q['objective']:.6g}); rmse {p['rmse']:.6g} (baseline {q['rmse']:.6g})"
+        f"objective ({result.objective_name}): {p[mean]:.6g}, baseline {q[mean]:.6g}"
+        + (f"; rmse {p['rmse']:.6g} (baseline {q['rmse']:.6g})" if result.task == "impedance" else "")
+    )
+    active = {n: v for n, v in o["multipliers"].items() if v > 0}
+    print(
+        "penalty terms (multipliers of active constraints, separate from the objective): "
+        + (", ".join(f"{n} {v:.3g}" for n, v in active.items()) if active else "none")
     )
     for name, c in result.constraints.items():
-        print(f"  {name:22s} margin {c['margin']:.6g}  {'ok' if c['ok'] else 'VIOLATED'}")
+        extra = ""
+        if name.startswith("stability_kh_"):
+            gm, pm = c["gain_margin_db"], c["phase_margin_deg"]
+            extra = (
+                f"  (|z|max {c['spectral_radius']:.6f}, gain margin "
+                f"{'inf' if gm is None else f'{gm:.3g} dB'}, phase margin "
+                f"{'n/a' if pm is None else f'{pm:.3g} deg'})"
+            )
+        print(
+            f"  {name:22s} margin {c['margin']:10.4g} {c.get('unit', ''):10s} "
+            f"{'ok' if c['ok'] else 'VIOLATED'}{extra}"
+        )
     if result.robust:
         r = result.robust
         print(
             f"robust: {r['samples']} samples, all constraints hold for {100 * r['fraction_all']:.2f} %"
         )
+    print(
+        f"convergence: {'converged' if o['converged'] else 'NOT converged'} after "
+        f"{o['iterations']} iterations ({o['stop']}); projected-gradient residual "
+        f"{o['residual']:.3g} (tol {o['tol']:g}), largest constraint violation "
+        f"{o['max_violation']:.3g}"
+    )
+    for warning in result.warnings:
+        print(f"diffsim tune: warning: {warning}", file=sys.stderr)
 
 
 def _walking(args: argparse.Namespace) -> int:
@@ -277,7 +360,8 @@ def _walking(args: argparse.Namespace) -> int:
         raise InputError(f"--settle {args.settle} must be a finite number >= 0")
     if getattr(args, "resume", False) or args.posterior:
         raise InputError("--resume and --posterior are not supported with --task walking")
-    from tune._walking import leg_joints, tune_walking, walking_gains_document
+    from tune._walking import leg_joints, tune_walking
+    from tune._walking_document import walking_gains_document
 
     result = tune_walking(
         leg_joints(model, args.model),

@@ -5,6 +5,8 @@ recording = leg.simulate_walking(speed=1.1, strides=10)
 """
 
 from ._ankle_law import AnkleLaw as AnkleLaw
+from ._knee import LINK_PARAMETERS as LINK_PARAMETERS
+from ._knee import knee_joints as knee_joints
 from ._model import leg_mjcf as leg_mjcf
 from ._model import leg_model as leg_model
 from ._reference_gait import ReferenceGait as ReferenceGait

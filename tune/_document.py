@@ -1,0 +1,41 @@
+"""GAINS.json (version 1) of a tuning result: gains and baseline with units, every constraint's
+margin, the performance of both, the convergence record, and the warnings."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from diffsim._files import jsonable
+
+from . import _objectives as O
+from ._optimise import TunedGains
+
+
+def gains_document(result: TunedGains, *, extra: Mapping[str, Any] | None = None) -> dict:
+    """The GAINS.json document (version 1) of a tuning result."""
+    unit = {n: O.gain_unit(n, result.kind) for n in result.gains}
+    doc = {
+        "version": 1,
+        "controller": result.structure,
+        "task": result.task,
+        "status": result.status,
+        "binding": None
+        if result.binding is None
+        else {"constraint": result.binding[0], "margin": result.binding[1]},
+        "objective": result.objective_name,
+        "sample_rate": 1.0 / result.sample_period,
+        "gains": {n: {"value": v, "unit": unit[n]} for n, v in result.gains.items()},
+        "baseline": {n: {"value": v, "unit": unit[n]} for n, v in result.baseline.items()},
+        "constraints": result.constraints,
+        "baseline_constraints": result.baseline_constraints,
+        "performance": result.performance,
+        "baseline_performance": result.baseline_performance,
+        "robust": result.robust,
+        "optimiser": result.optimiser,
+        "converged": result.optimiser["converged"],
+        "warnings": list(result.warnings),
+        "traces": result.traces,
+    }
+    doc.update(extra or {})
+    return jsonable(doc)
