@@ -197,14 +197,16 @@ class StabilityRequirement(eqx.Module):
         min_gain_margin_db: required gain margin [dB] (both gains scaled together).
         min_phase_margin_deg: required phase margin [deg].
         radius_margin: required 1 - |z|max of the nominal loop.
-        rotations: fractions of the phase margin at which the turned loop is root-tested.
+        rotations: fractions of the phase margin at which the turned loop is root-tested
+            (the margin itself by default: the turned loop's poles cross the unit circle
+            once, at the phase margin, for the loops the tests sweep).
     """
 
     human_stiffness: tuple[float, ...] = eqx.field(static=True, default=(100.0, 1000.0, 10000.0))
     min_gain_margin_db: float = eqx.field(static=True, default=6.0)
     min_phase_margin_deg: float = eqx.field(static=True, default=30.0)
     radius_margin: float = eqx.field(static=True, default=0.0)
-    rotations: tuple[float, ...] = eqx.field(static=True, default=(0.5, 1.0))
+    rotations: tuple[float, ...] = eqx.field(static=True, default=(1.0,))
 
     def __check_init__(self):
         if not (self.min_gain_margin_db >= 0 and math.isfinite(self.min_gain_margin_db)):

@@ -226,9 +226,22 @@ def tune(
         best = verify(joint, robust_joints, task, structure, gains_of(outcome.best_x), **check)
         if _worst(best)[1] > _worst(report)[1]:
             tuned, report = gains_of(outcome.best_x), best
+    restored = None
+    if not _feasible(report):
+        restored = _restore(
+            outcome.x, lower / scale, lambda x: verify(joint, robust_joints, task, structure, gains_of(x), **check)
+        )
+        if restored is not None:
+            tuned, report = gains_of(restored[0]), restored[1]
     base = verify(joint, robust_joints, task, structure, start, **check)
     baseline_gains = {n: float(start[n]) for n in gain_names}
     warnings = _warnings(outcome, report, base, solver)
+    if restored is not None:
+        warnings.append(
+            f"the optimiser's last point misses a constraint; the gains are the last feasible "
+            f"point on the way from it to the box's lower corner ({restored[2]:.3g} of the way "
+            f"from the corner)"
+        )
     if _feasible(base) and _objective(base) < _objective(report):
         warnings.append(
             "the baseline meets every constraint and has the lower objective: kept as the "
@@ -276,6 +289,24 @@ def tune(
         warnings=tuple(warnings),
         traces=traces(joint, task, structure, start, tuned),
     )
+
+
+def _restore(x, corner, check, steps: int = 10):
+    """(x_t, report, t) for the largest t in [0, 1] found by bisection with x_t = corner +
+    t (x - corner) feasible, or None if the corner itself is not (nothing to pull back to)."""
+    corner = np.asarray(corner)
+    low = check(corner)
+    if not _feasible(low):
+        return None
+    lo, hi, best = 0.0, 1.0, (corner, low, 0.0)
+    for _ in range(steps):
+        t = 0.5 * (lo + hi)
+        report = check(corner + t * (np.asarray(x) - corner))
+        if _feasible(report):
+            lo, best = t, (corner + t * (np.asarray(x) - corner), report, t)
+        else:
+            hi = t
+    return best
 
 
 def _objective(report) -> float:
