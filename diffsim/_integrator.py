@@ -68,7 +68,6 @@ def substep(joint: Joint, state: JointState, torque: Scalar, dt: float) -> Joint
     q, v = state.position, state.velocity
     model = friction.model(joint.friction)
     bristle, smooth, slip = model.step(joint, state.bristle, v, dt)
-    _, _, slip_at_rest = model.step(joint, state.bristle, jnp.zeros_like(v), dt)
     explicit = (
         torque - joint.offset + joint.conservative_torque(q) + joint.stop_torque(q, v) - smooth
     )
@@ -80,15 +79,24 @@ def substep(joint: Joint, state: JointState, torque: Scalar, dt: float) -> Joint
         & (v * sliding_torque < 0)
         & (inertia * jnp.abs(v) < dt * jnp.abs(sliding_torque))
     )
-    t0 = jnp.where(reverses, -inertia * v / jnp.where(reverses, sliding_torque, 1.0), 0.0)
-    rest = dt - t0
-    # A reversal ends its first part at rest (its dependence on v is through t0); a joint at
-    # v == 0 keeps the J v term, zero in value, for the gradient with respect to v.
-    momentum = jnp.where(reverses, 0.0, inertia * v) + rest * explicit
-    from_rest = soft_threshold(momentum, rest * slip_at_rest) / (inertia + rest * damping)
-    sliding = (inertia * v + dt * sliding_torque) / (inertia + dt * damping)
-    stops = reverses | (v == 0)
-    v_next = jnp.where(stops, from_rest, sliding)
+    # The reversal at t0 = -J v / S leaves r = dt - t0 = R / S of the step, R = dt S + J v
+    # (R and S share a sign), to start from rest: st(r e, r F0) / (J + r b), which with r > 0
+    # is st(e, F0) R / (J S + R b). Numerators and denominators are chosen first so that every
+    # branch shares one division (on a GPU the step is bound by its arithmetic). A reversal's
+    # dependence on v is through R; a joint at v == 0 keeps the J v term, zero in value, for
+    # the gradient with respect to v.
+    remainder = dt * sliding_torque + inertia * v
+    slip_at_rest = model.slip_at_rest(joint)
+    at_rest = soft_threshold(inertia * v + dt * explicit, dt * slip_at_rest)
+    numerator = jnp.where(
+        reverses,
+        soft_threshold(explicit, slip_at_rest) * remainder,
+        jnp.where(v == 0, at_rest, remainder),
+    )
+    denominator = jnp.where(
+        reverses, inertia * sliding_torque + remainder * damping, inertia + dt * damping
+    )
+    v_next = numerator / denominator
     return JointState(q + dt * v_next, v_next, bristle)
 
 

@@ -7,6 +7,8 @@ Every model exposes the same three pure functions of a `Joint` (so they `vmap` a
   `slip_threshold` >= 0 is the magnitude of the set-valued (Coulomb-like) part, which the
   integrator applies implicitly (see `diffsim._integrator`), so a joint under a load below
   breakaway holds still exactly instead of creeping.
+- `slip_at_rest(joint) -> slip_threshold` at zero velocity, in closed form (the integrator
+  needs it at every reversal; a second `step` at v = 0 would evaluate the model twice).
 - `steady_state(joint, velocity)`: the friction-velocity curve at constant velocity, without
   the viscous term (for plots and the inverse model).
 - `PARAMETERS`: the joint fields the model reads, besides `damping`.

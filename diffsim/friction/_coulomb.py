@@ -13,5 +13,9 @@ def step(joint, bristle, velocity, dt):
     return bristle, jnp.zeros_like(velocity), _magnitude(joint)
 
 
+def slip_at_rest(joint):
+    return _magnitude(joint)
+
+
 def steady_state(joint, velocity):
     return _magnitude(joint) * jnp.sign(velocity)

@@ -29,5 +29,10 @@ def step(joint, bristle, velocity, dt):
     return new, torque, joint.reflected_coulomb
 
 
+def slip_at_rest(joint):
+    # The bristle spring holds the joint; only the drive's Coulomb part is set-valued.
+    return joint.reflected_coulomb
+
+
 def steady_state(joint, velocity):
     return magnitude(joint, velocity) * jnp.sign(velocity)

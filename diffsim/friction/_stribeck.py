@@ -21,5 +21,10 @@ def step(joint, bristle, velocity, dt):
     return bristle, jnp.zeros_like(velocity), magnitude(joint, velocity)
 
 
+def slip_at_rest(joint):
+    # magnitude(joint, 0): exp(0) = 1, without evaluating the exponential.
+    return joint.static + joint.reflected_coulomb
+
+
 def steady_state(joint, velocity):
     return magnitude(joint, velocity) * jnp.sign(velocity)
