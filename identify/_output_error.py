@@ -2,8 +2,8 @@
 positions, and fit parameters and nuisance terms at once.
 
 The problem (segments, residuals, nuisance) is `_problem`; the normal equations come from the
-segments' Jacobian blocks (`_shooting`); the solver is one compiled `lax.while_loop`
-(`_levenberg_marquardt`), so a fit is one call into XLA, and fits of equal shapes and friction
+segments' Jacobian blocks (`_shooting`); the solver is one compiled loop
+(`_levenberg_marquardt`, on optimistix), so a fit is one call into XLA, and fits of equal shapes and friction
 model share it (the data, starting values and scales are array leaves, not constants).
 """
 
@@ -85,6 +85,7 @@ def _solve(x0, param, problems, groups, layout: Layout, options: tuple, report: 
     return levenberg_marquardt(
         linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
         progress=_tell if report else None, max_move=step_bound(param, n, max_move),
+        residual_function=lambda x: residuals(x, param, problems, layout),
     )  # fmt: skip
 
 
