@@ -71,12 +71,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _multistart, _shooting
+from . import _multistart, _problem, _shooting
 from ._data import TrialData, local_states
 from ._levenberg_marquardt import levenberg_marquardt
 from ._output_error import _count, predict, split, step_bound
 from ._parameters import Parameterisation
-from ._problem import Layout, TrialProblem, _segment, residuals, trial_problem
+from ._problem import Layout, TrialProblem, _segment, trial_problem
 
 CHUNK = 8  # replicates refitted side by side in one compiled call
 
@@ -240,7 +240,7 @@ def _solve_batch(x0, measured, param, problems, groups, layout: Layout, options:
         r = levenberg_marquardt(
             linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
             max_move=step_bound(param, n),  # bounded steps, as the main fit's
-            residual_function=lambda x: residuals(x, param, ps, layout),
+            residual_function=lambda x: _problem.residuals(x, param, ps, layout),
         )  # fmt: skip
         return r.x, r.cost, r.converged
 
