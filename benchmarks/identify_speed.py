@@ -53,10 +53,11 @@ import _identify_reference as ref  # noqa: E402
 
 import diffsim  # noqa: E402
 import identify  # noqa: E402
-from diffsim._cli.identify import single_threaded_blas  # noqa: E402
-from diffsim._model import Model  # noqa: E402
 from diffsim._synthetic import synthetic_recording  # noqa: E402
-from identify import _identify, _output_error, trial_data  # noqa: E402
+from diffsim.documents.model import Model  # noqa: E402
+from identify import _identify, trial_data  # noqa: E402
+from identify._cli import single_threaded_blas  # noqa: E402
+from identify.lsq import _output_error  # noqa: E402
 
 TRUTH = dict(
     inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05, offset=0.0,

@@ -15,11 +15,11 @@ import numpy as np
 
 from . import _trials
 from ._errors import InputError, SimulationError
-from ._model import Model, controller_spec, joint_parameters
 from ._recording import Channel, Recording, Trial
 from ._simulate import Trajectory, TrialInputs, simulate
 from ._units import role_unit
 from .controllers import AbstractController, Playback
+from .documents.model import Model, controller_spec, joint_parameters
 
 TRIAL_KINDS = ("chirp", "free_swing", "step", "sine")
 

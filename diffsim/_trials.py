@@ -15,10 +15,10 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from ._model import controller_from_spec
 from ._recording import Trial
 from ._simulate import TrialInputs, trial_inputs
 from .controllers import AbstractController, Playback
+from .documents.model import controller_from_spec
 
 
 def _time(duration: float, rate: float) -> np.ndarray:

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 
 from diffsim._files import jsonable
-from diffsim._model import VERSION
 from diffsim._units import parameter_unit
+from diffsim.documents.model import VERSION
 
 from ._identify import IdentifyResult
 

@@ -37,13 +37,16 @@ import numpy as np
 import diffsim
 from diffsim import InputError, Trial
 
-from . import _bootstrap, _covariance, _metrics, _multistart, _selection
+from . import _metrics, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
-from ._equation_error import default_cutoff, equation_error, speed_noise
-from ._frequency_response import fit_first_order, frequency_response
-from ._log_posterior import FitProblem
-from ._output_error import (
+from ._parameters import Parameterisation, check_physical, parameterise, physical_names
+from ._traces import fit_trace, response_trace
+from .bayes._log_posterior import FitProblem
+from .initial._equation_error import default_cutoff, equation_error, speed_noise
+from .initial._frequency_response import fit_first_order, frequency_response
+from .lsq import _bootstrap, _covariance, _multistart
+from .lsq._output_error import (
     Layout,
     OutputErrorFit,
     TrialProblem,
@@ -52,8 +55,6 @@ from ._output_error import (
     split,
     trial_problem,
 )
-from ._parameters import Parameterisation, check_physical, parameterise, physical_names
-from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none

@@ -33,9 +33,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import InputError, friction
-from diffsim._model import _NONNEGATIVE as _MODEL_NONNEGATIVE
-from diffsim._model import _POSITIVE as _MODEL_POSITIVE
-from diffsim._model import PARAMETER_NAMES, _check_value
+from diffsim.documents.model import _NONNEGATIVE as _MODEL_NONNEGATIVE
+from diffsim.documents.model import _POSITIVE as _MODEL_POSITIVE
+from diffsim.documents.model import PARAMETER_NAMES, _check_value
 
 _POSITIVE = ("inertia", "stribeck_velocity", "bristle_stiffness", "gravity")
 _NONNEGATIVE = ("damping", "coulomb", "static", "bristle_damping")

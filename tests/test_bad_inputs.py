@@ -22,8 +22,8 @@ import pytest
 
 from diffsim._cli import main
 from diffsim._mcap import write_recording
-from diffsim._model import model_document
 from diffsim._recording import Channel, Recording, Trial
+from diffsim.documents.model import model_document
 
 CORPUS = Path(__file__).resolve().parent / "bad_inputs"
 CASES = json.loads((CORPUS / "cases.json").read_text())

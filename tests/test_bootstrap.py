@@ -1,4 +1,4 @@
-"""The residual bootstrap (`identify._bootstrap`): the block resampler keeps the residuals'
+"""The residual bootstrap (`identify.lsq._bootstrap`): the block resampler keeps the residuals'
 autocorrelation, and on a smooth fit (viscous friction, white noise) the bootstrap spread
 equals the Gauss-Newton one within its sampling error, with no bias; end to end through
 `diffsim identify --bootstrap`."""
@@ -14,8 +14,9 @@ import pytest
 import diffsim as ds
 from diffsim._cli import main
 from diffsim._mcap import write_recording
-from identify import _bootstrap, identify, trial_data
+from identify import identify, trial_data
 from identify._data import local_states
+from identify.lsq import _bootstrap
 
 TRUTH = {"inertia": 0.07, "damping": 0.4}
 NOISE = 2e-3  # [rad]: white, no quantisation
@@ -130,8 +131,8 @@ def test_bootstrap_spread_matches_the_spread_over_noise_seeds_on_a_smooth_fit(bo
 
 
 def test_batched_refit_equals_one_fit_of_the_same_replicate():
-    from identify import _output_error as O
     from identify._identify import _FTOL
+    from identify.lsq import _output_error as O
 
     fit = identify([_chirp(2)], friction="viscous").chosen
     p = fit.problem

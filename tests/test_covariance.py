@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from identify import _covariance
-from identify._shooting import TrialBlocks
+from identify.lsq import _covariance
+from identify.lsq._shooting import TrialBlocks
 
 
 def _mean_fit(noise: np.ndarray):

@@ -23,11 +23,11 @@ from diffsim._cli import main
 from diffsim._errors import InputError, SimulationError
 from diffsim._files import write_json
 from diffsim._mcap import write_recording
-from diffsim._model import load_model
 from diffsim._recording import Channel, Recording, Trial
 from diffsim._simulate import simulate
 from diffsim._synthetic import synthetic_recording
 from diffsim.controllers import Playback
+from diffsim.documents.model import load_model
 
 STIFF = {"inertia": 0.001, "damping": 0.01, "lower_limit": -0.1, "upper_limit": 0.1}
 STIFF["stop_stiffness"] = 1e7  # sqrt(k / J) = 1e5 rad/s: needs a substep below 2e-5 s
@@ -212,7 +212,7 @@ def test_a_write_removes_what_a_killed_writer_left_but_not_a_live_one(tmp_path):
 
 
 def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch):
-    from identify import _posterior
+    from identify.bayes import _posterior
 
     monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
     calls = []
@@ -231,7 +231,7 @@ def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch
 
 
 def test_walkers_that_cannot_start_anywhere_stop_the_run_with_a_clear_error(monkeypatch):
-    from identify import _posterior
+    from identify.bayes import _posterior
 
     monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
     nowhere = lambda ensemble: np.full(len(ensemble), -np.inf)  # noqa: E731
@@ -242,7 +242,7 @@ def test_walkers_that_cannot_start_anywhere_stop_the_run_with_a_clear_error(monk
 def test_a_fit_stopped_by_its_iteration_limit_says_so_with_its_status():
     import jax
 
-    from diffsim._model import parse_model
+    from diffsim.documents.model import parse_model
     from identify import identify
 
     document = {"version": 1, "friction": "viscous", "parameters": {

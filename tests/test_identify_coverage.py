@@ -4,8 +4,8 @@
 The sweep is `slow` (a few minutes on two cores); the fast test checks what makes it pass:
 the cost has no washboard of local minima about the truth (the integrator locates friction
 reversals within a step, `diffsim._integrator`), so one Levenberg-Marquardt run ends where a
-run started at the truth ends, and the intervals reported (HAC, `identify._covariance`)
-describe its scatter. The restarts along `stribeck_velocity` (`identify._multistart`) stay as
+run started at the truth ends, and the intervals reported (HAC, `identify.lsq._covariance`)
+describe its scatter. The restarts along `stribeck_velocity` (`identify.lsq._multistart`) stay as
 a guard for costs that do have neighbouring minima; the first test checks their move.
 """
 
@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 import diffsim as ds
-from diffsim._model import Model
 from diffsim._synthetic import synthetic_recording
-from identify import _multistart as M
-from identify import _output_error as O
+from diffsim.documents.model import Model
 from identify import identify
 from identify._parameters import parameterise
+from identify.lsq import _multistart as M
+from identify.lsq import _output_error as O
 
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
 SWING_GRAVITY = 2.0  # [N m]

@@ -138,7 +138,7 @@ def test_the_cli_compilation_cache_goes_under_the_users_cache_dir_and_can_be_tur
 ):
     import jax
 
-    from diffsim._cli.identify import compilation_cache
+    from identify._cli import compilation_cache
 
     updates = {}
     monkeypatch.setattr(jax.config, "update", lambda name, value: updates.__setitem__(name, value))
@@ -168,7 +168,7 @@ def test_the_cli_runs_openblas_on_one_thread_unless_told_otherwise():
     # In a fresh process: the setting is the process's own.
     probe = (
         "import ctypes, glob, os, numpy\n"
-        "from diffsim._cli.identify import single_threaded_blas\n"
+        "from identify._cli import single_threaded_blas\n"
         "print(single_threaded_blas())\n"
         "lib = glob.glob(os.path.join(os.path.dirname(numpy.__file__), '..', 'numpy.libs',"
         " 'libscipy_openblas*'))[0]\n"

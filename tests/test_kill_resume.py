@@ -127,7 +127,7 @@ CHAIN = textwrap.dedent(
     """
     import sys
     import numpy as np
-    from identify import _mcmc
+    from identify.bayes import _mcmc
     from diffsim._files import atomic_open
 
     def log_prob(x):
@@ -220,7 +220,7 @@ def test_identify_mcmc_survives_random_kills(inputs, tmp_path):
     ckpt = work / "m.mcmc-checkpoint.npz"
 
     def steps():
-        from identify._mcmc import read_checkpoint
+        from identify.bayes._mcmc import read_checkpoint
 
         with np.load(ckpt) as f:  # "walkers=N;theta=a,b,..."
             walkers, names = str(f["fingerprint"]).split(";")

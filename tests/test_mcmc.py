@@ -11,10 +11,15 @@ import pytest
 import scipy.stats
 
 from diffsim import InputError
-from identify import _mcmc
-from identify._log_posterior import LogPosterior, _log_noise_density, batch_function, log_posterior
 from identify._parameters import parameterise
-from identify._priors import Likelihood, PriorSpec, prior
+from identify.bayes import _mcmc
+from identify.bayes._log_posterior import (
+    LogPosterior,
+    _log_noise_density,
+    batch_function,
+    log_posterior,
+)
+from identify.bayes._priors import Likelihood, PriorSpec, prior
 
 # -- a correlated Gaussian through the sampler ------------------------------------------------
 
@@ -263,7 +268,7 @@ def pendulum_problem(seed: int, *, duration=1.0, rate=100.0, noise=2e-3):
     """A free swing (inertia 1, damping 0.3, gravity 4) with Gaussian position noise."""
     import diffsim
     from identify._data import TrialData
-    from identify._output_error import Layout, fit_output_error, trial_problem
+    from identify.lsq._output_error import Layout, fit_output_error, trial_problem
 
     truth = {"damping": 0.3, "gravity": 4.0}
     joint = diffsim.replace(diffsim.Joint(friction="viscous"), inertia=1.0, **truth)
@@ -294,8 +299,8 @@ def pendulum_problem(seed: int, *, duration=1.0, rate=100.0, noise=2e-3):
 
 
 def coverage(seeds, steps=1500):
-    from identify._log_posterior import FitProblem
-    from identify._posterior import sample_problem
+    from identify.bayes._log_posterior import FitProblem
+    from identify.bayes._posterior import sample_problem
 
     inside = []
     for seed in seeds:
@@ -334,7 +339,7 @@ def test_credible_intervals_are_calibrated_60_seeds():
 
 
 def test_mcmc_options_are_checked_before_any_work(tmp_path):
-    from identify._posterior import mcmc_request
+    from identify.bayes._posterior import mcmc_request
 
     out = tmp_path / "model.json"
     assert mcmc_request(out, steps="auto").steps == "auto"
@@ -362,8 +367,8 @@ def test_mcmc_options_are_checked_before_any_work(tmp_path):
 def test_held_nuisance_is_the_full_posterior_at_the_optimum():
     """Many short segments: the nuisance is held at least squares, and the log-posterior of
     the rest equals the full one with the nuisance at those values."""
-    from identify._log_posterior import FitProblem
-    from identify._posterior import prepare
+    from identify.bayes._log_posterior import FitProblem
+    from identify.bayes._posterior import prepare
 
     param, problem, layout, x, _ = pendulum_problem(0)
     fit = FitProblem(param, (problem,), layout, x)
@@ -384,8 +389,8 @@ def segmented_pendulum(seed=0):
     """The pendulum cut into 4 shooting segments (8 nuisance terms)."""
     import diffsim
     from identify._data import TrialData
-    from identify._log_posterior import FitProblem
-    from identify._output_error import Layout, fit_output_error, trial_problem
+    from identify.bayes._log_posterior import FitProblem
+    from identify.lsq._output_error import Layout, fit_output_error, trial_problem
 
     joint = diffsim.replace(diffsim.Joint(friction="viscous"), inertia=1.0, damping=0.3)
     joint = diffsim.replace(joint, gravity=4.0)
@@ -415,8 +420,8 @@ def segmented_pendulum(seed=0):
 def test_profiled_nuisance_gives_the_marginal_covariance():
     """z(x) = z* + S (x - x*): the Gauss-Newton covariance of x is the marginal one of the
     joint (x, z) posterior (the Schur complement), not the narrower conditional one."""
-    from identify._log_posterior import laplace
-    from identify._posterior import prepare
+    from identify.bayes._log_posterior import laplace
+    from identify.bayes._posterior import prepare
 
     param, fit = segmented_pendulum()
     k = len(param.free)
@@ -437,8 +442,8 @@ def test_profiled_nuisance_gives_the_marginal_covariance():
 
 
 def test_curvature_adjustment_gives_the_robust_covariance():
-    from identify._log_posterior import curvature_adjustment, laplace
-    from identify._posterior import prepare
+    from identify.bayes._log_posterior import curvature_adjustment, laplace
+    from identify.bayes._posterior import prepare
 
     rng = np.random.default_rng(0)
     a, b = (m @ m.T + 0.1 * np.eye(3) for m in rng.standard_normal((2, 3, 3)))
@@ -509,7 +514,7 @@ def chirp_swing(seed: int, *, chirp=2.0, swing=1.0, noise=1e-3):
 def chirp_swing_coverage(seeds, steps=2000):
     """Coverage of the 90 % intervals; 0.25 s segments give 24 nuisance terms, profiled."""
     import identify
-    from identify._posterior import sample_posterior
+    from identify.bayes._posterior import sample_posterior
 
     inside = []
     for seed in seeds:

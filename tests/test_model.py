@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import diffsim as ds
-from diffsim._model import PARAMETER_NAMES
+from diffsim.documents.model import PARAMETER_NAMES
 
 
 def test_round_trip_of_joint_and_controller(tmp_path):

@@ -12,10 +12,10 @@ import pytest
 
 import diffsim as ds
 from identify import _identify as I
-from identify import _output_error as O
-from identify import _shooting as S
 from identify import identify, trial_data
 from identify._parameters import parameterise
+from identify.lsq import _output_error as O
+from identify.lsq import _shooting as S
 
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
 
@@ -155,7 +155,7 @@ def _linear_problem():
 
 
 def test_bounded_steps_move_no_coordinate_further_than_the_bound_and_reach_the_optimum():
-    from identify._levenberg_marquardt import levenberg_marquardt
+    from identify.lsq._levenberg_marquardt import levenberg_marquardt
 
     linearise, best, seen = _linear_problem()
     free = levenberg_marquardt(linearise, jnp.zeros(3), residuals=12, max_steps=50,

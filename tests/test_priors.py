@@ -8,7 +8,7 @@ import pytest
 import scipy.stats
 
 from diffsim import InputError
-from identify._priors import (
+from identify.bayes._priors import (
     Likelihood,
     PriorSpec,
     default_prior,

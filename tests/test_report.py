@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from diffsim._cli import main
-from diffsim._report import Image, Paragraph, Section, Table, Warnings, render
+from tune.report import Image, Paragraph, Section, Table, Warnings, render
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -81,7 +81,7 @@ def test_screenshot_is_not_blank(report, tmp_path):
 
 def test_a_broken_figure_is_counted_as_not_rendered(report, tmp_path):
     """The check can fail: of one good and one corrupt PNG, the browser decodes one."""
-    from diffsim._report import Image, Section, render
+    from tune.report import Image, Section, render
 
     out, _ = report
     good = re.search(r'src="data:image/png;base64,([^"]+)"', out.read_text()).group(1)

@@ -48,8 +48,8 @@ MCMC_AND_TUNING = textwrap.dedent(
 
     # -- MCMC walkers: a simulated chirp's log-posterior, 18 walkers (9 a move: padded to 12)
     from identify import identify
-    from identify import _mcmc
-    from identify._posterior import prepare
+    from identify.bayes import _mcmc
+    from identify.bayes._posterior import prepare
     model = ds.parse_model({"version": 1, "joint": "rotary", "friction": "viscous",
         "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
         "sensor": {"resolution": 0.0, "noise_std": 1e-3}})

@@ -2,47 +2,63 @@
 
 Passivity (Colgate and Schenkel) and coupled stability (Elery Appendix B) of sampled PD laws,
 and gain tuning by projected gradient through `diffsim.simulate`, robust over a posterior.
+
+Names are loaded on first use (PEP 562), so `diffsim --help` does not pay for importing JAX,
+and walking tuning (MuJoCo MJX and the leg, about a second) only when asked for.
 """
 
-from ._check import check_gains as check_gains
-from ._objectives import STRUCTURES as STRUCTURES
-from ._objectives import Task as Task
-from ._objectives import build_controller as build_controller
-from ._objectives import controller_gains as controller_gains
-from ._objectives import default_reference as default_reference
-from ._objectives import evaluate as evaluate
-from ._objectives import gain_unit as gain_unit
-from ._objectives import impedance_chirp as impedance_chirp
-from ._objectives import rendered_impedance as rendered_impedance
-from ._optimise import HUMAN_STIFFNESS as HUMAN_STIFFNESS
-from ._optimise import TunedGains as TunedGains
-from ._optimise import batch_joints as batch_joints
-from ._optimise import default_baseline as default_baseline
-from ._optimise import gains_document as gains_document
-from ._optimise import project_halfspace_box as project_halfspace_box
-from ._optimise import tune as tune
-from ._optimise import verify as verify
-from ._passivity import is_passive as is_passive
-from ._passivity import passivity_limit as passivity_limit
-from ._passivity import passivity_margin as passivity_margin
-from ._passivity import pd_law as pd_law
-from ._passivity import required_damping as required_damping
-from ._posterior import load_posterior as load_posterior
-from ._regions_plot import regions_figure as regions_figure
-from ._regions_plot import stability_boundary as stability_boundary
-from ._stability import characteristic_polynomial as characteristic_polynomial
-from ._stability import closed_loop_poles as closed_loop_poles
-from ._stability import discrete_plant as discrete_plant
-from ._stability import margins as margins
-from ._stability import spectral_radius as spectral_radius
-from ._stability import stability_limit as stability_limit
-from ._stability import stability_region as stability_region
+import importlib
+
+_EXPORTS = {
+    "check_gains": "._check",
+    "STRUCTURES": "._objectives",
+    "Task": "._objectives",
+    "build_controller": "._objectives",
+    "controller_gains": "._objectives",
+    "default_reference": "._objectives",
+    "evaluate": "._objectives",
+    "gain_unit": "._objectives",
+    "impedance_chirp": "._objectives",
+    "rendered_impedance": "._objectives",
+    "HUMAN_STIFFNESS": "._optimise",
+    "TunedGains": "._optimise",
+    "batch_joints": "._optimise",
+    "default_baseline": "._optimise",
+    "gains_document": "._optimise",
+    "project_halfspace_box": "._optimise",
+    "tune": "._optimise",
+    "verify": "._optimise",
+    "is_passive": "._passivity",
+    "passivity_limit": "._passivity",
+    "passivity_margin": "._passivity",
+    "pd_law": "._passivity",
+    "required_damping": "._passivity",
+    "load_posterior": "diffsim.documents.posterior",
+    "regions_figure": ".report._regions",
+    "stability_boundary": ".report._regions",
+    "characteristic_polynomial": "._stability",
+    "closed_loop_poles": "._stability",
+    "discrete_plant": "._stability",
+    "margins": "._stability",
+    "spectral_radius": "._stability",
+    "stability_limit": "._stability",
+    "stability_region": "._stability",
+    "tune_walking": "._walking",
+    "WalkingTuned": "._walking",
+}
+
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str):
-    # Walking tuning pulls in MuJoCo MJX and the leg (about a second): only when asked for.
-    if name in ("tune_walking", "WalkingTuned"):
-        from . import _walking
+    try:
+        module_name = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'tune' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name, __name__), name)
+    globals()[name] = value
+    return value
 
-        return getattr(_walking, name)
-    raise AttributeError(f"module 'tune' has no attribute {name!r}")
+
+def __dir__():
+    return __all__

@@ -44,6 +44,7 @@ from jaxtyping import Array, Float
 import diffsim
 from diffsim._batch import batch_mesh, gather, shard_batch, shard_padded
 from diffsim._files import jsonable
+from diffsim.documents.gains import VERSION as GAINS_VERSION
 
 from . import _objectives as O
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
@@ -607,7 +608,7 @@ def gains_document(result: TunedGains, *, extra: Mapping[str, Any] | None = None
     """The GAINS.json document (version 1) of a tuning result."""
     unit = {n: O.gain_unit(n, result.kind) for n in result.gains}
     doc = {
-        "version": 1,
+        "version": GAINS_VERSION,
         "controller": result.structure,
         "task": result.task,
         "sample_rate": 1.0 / result.sample_period,

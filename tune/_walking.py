@@ -52,6 +52,7 @@ from jaxtyping import Array, Float
 
 from diffsim import leg
 from diffsim._files import jsonable
+from diffsim.documents.gains import VERSION as GAINS_VERSION
 
 from ._optimise import HUMAN_STIFFNESS, project_halfspace_box
 from ._passivity import passivity_margin
@@ -175,7 +176,7 @@ def leg_joints(model, path=None) -> leg.LegJoints:
 
     `InputError` for a drive delay (the leg does not model one)."""
     import diffsim
-    from diffsim._model import joint_parameters
+    from diffsim.documents.model import joint_parameters
 
     if model.joint.drive.delay:
         raise diffsim.InputError(
@@ -509,7 +510,7 @@ def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -
     "STATE.JOINT.kp|kd|theta_d" with units, as `tune.gains_document`'s."""
 
     doc = {
-        "version": 1,
+        "version": GAINS_VERSION,
         "controller": "walking_fsm",
         "task": "walking",
         "speed": result.speed,

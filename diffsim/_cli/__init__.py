@@ -3,6 +3,10 @@
 Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)` and
 `run(args) -> int`; those modules import numpy, JAX and the science packages inside `run`, so
 `diffsim --help` and a subcommand load only what they need.
+
+The core's own subcommands are listed here. The packages above the core (identify, tune)
+register theirs in the entry-point group `diffsim.commands` (pyproject.toml), so nothing under
+`diffsim/` imports them: the layers point one way and the CLI stays one program.
 """
 
 from __future__ import annotations
@@ -11,17 +15,28 @@ import argparse
 import importlib
 import sys
 
-# name -> module, in the order of the data flow (DESIGN.md).
-COMMANDS = {
+GROUP = "diffsim.commands"
+
+# The core's subcommands: name -> module.
+CORE = {
     "import": "diffsim._cli.import_log",
     "inspect": "diffsim._cli.inspect",
     "export": "diffsim._cli.export",
     "simulate": "diffsim._cli.simulate",
-    "identify": "diffsim._cli.identify",
-    "report": "diffsim._cli.report",
-    "passivity": "diffsim._cli.passivity",
-    "tune": "diffsim._cli.tune",
 }
+# The order of `--help`: the data flow (DESIGN.md). Registered commands not named here follow.
+ORDER = ("import", "inspect", "export", "simulate", "identify", "report", "passivity", "tune")
+
+
+def commands() -> dict[str, str]:
+    """name -> module of every subcommand: the core's and those registered in `GROUP`."""
+    from importlib.metadata import entry_points
+
+    found = dict(CORE)
+    for entry in entry_points(group=GROUP):
+        found.setdefault(entry.name, entry.value)
+    rank = {name: i for i, name in enumerate(ORDER)}
+    return dict(sorted(found.items(), key=lambda item: rank.get(item[0], len(rank))))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -30,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Differentiable actuator and leg simulator: import logs, identify, tune.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module_name in COMMANDS.items():
+    for name, module_name in commands().items():
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as e:

@@ -92,8 +92,8 @@ def _model(args):
     import dataclasses
 
     from .._errors import InputError
-    from .._model import load_model
     from .._sensor import Sensor
+    from ..documents.model import load_model
 
     if args.model is None:
         raise InputError("--model MODEL.json is required for this trial")

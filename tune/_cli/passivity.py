@@ -66,12 +66,12 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from .._errors import InputError
-    from .._files import atomic_open, check_writable
-    from .._model import load_model
+    from diffsim._errors import InputError
+    from diffsim._files import atomic_open, check_writable
+    from diffsim.documents.model import load_model
 
     model = load_model(args.model)
-    from ._rate import controller_rate
+    from diffsim._cli._rate import controller_rate
 
     rate = controller_rate(model, args.rate, args.model)
     for name in ("kp", "kd", "delay", "human_damping", "quantisation"):
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         with atomic_open(args.output, "wb", force=args.force) as f:
             figure.savefig(f, format="png", dpi=120)
     if args.json:
-        from .._files import jsonable
+        from diffsim._files import jsonable
 
         print(json.dumps(jsonable(answer), indent=2))
     else:

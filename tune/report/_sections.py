@@ -12,15 +12,15 @@ and the `.npz` of samples, so the report needs neither the recordings nor JAX.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from diffsim._report import Image, Paragraph, Section, Table, Warnings, render
+from identify._selection import CORRELATION_LIMIT
 
 from . import _figures as F
-from ._selection import CORRELATION_LIMIT
+from ._html import Image, Paragraph, Section, Table, Warnings, render
 
 _CORNER_MAX = 8
 _SIGNED = ("offset", "gravity_angle")
@@ -317,8 +317,9 @@ def model_report(
     return render(title or "diffsim model report", sections, subtitle=intro)
 
 
-def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = None) -> Section:
-    """The gains of a GAINS.json: a table, the margins, and the region figure if given."""
+def gains_section(gains: Mapping[str, Any], document: Mapping[str, Any] | None = None) -> Section:
+    """The gains of a GAINS.json: a table, the margins, and the passive and stable regions on
+    the plant of the MODEL.json `document` (where the gains and the model have the terms)."""
     rows = [
         [
             n,
@@ -341,6 +342,21 @@ def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = 
                     ],
                 )
             )
-    if regions is not None:
-        blocks.append(_image(regions(), "passive and stable gain regions, the gains marked"))
+    figure = _regions(gains, document) if document is not None else None
+    if figure is not None:
+        blocks.append(_image(figure, "passive and stable gain regions, the gains marked"))
     return Section("Gains", blocks)
+
+
+def _regions(gains: Mapping[str, Any], document: Mapping[str, Any]):
+    """The region figure of the gains' PD law on the model's plant; None where either lacks a
+    term (no kp, no rate, no inertia or damping)."""
+    values = {n: e.get("value") for n, e in document["parameters"].items()}
+    kp = gains.get("gains", {}).get("kp", {}).get("value")
+    kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
+    rate = gains.get("sample_rate")
+    if kp is None or not rate or not values.get("inertia") or values.get("damping") is None:
+        return None
+    from ._regions import regions_figure  # JAX: only for a page with gains
+
+    return regions_figure(values["inertia"], values["damping"], 1.0 / rate, kp=kp, kd=kd)

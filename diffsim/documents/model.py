@@ -1,4 +1,5 @@
-"""Model files: the JSON that `identify` writes and `simulate`, `passivity` and `tune` read.
+"""MODEL: the JSON that `identify` writes and `simulate`, `passivity`, `tune`, `export` and
+`report` read.
 
     {"version": 1, "joint": "rotary", "friction": "stribeck",
      "parameters": {"inertia": {"value": 0.07, "unit": "kg m^2", "std": ..., "ci95": [lo, hi]},
@@ -18,12 +19,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import controllers as C
-from ._errors import InputError
-from ._files import read_json
-from ._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
-from ._sensor import Sensor
-from ._units import MAX_SAMPLE_RATE, parameter_unit
+from .. import controllers as C
+from .._errors import InputError
+from .._files import read_json, write_json
+from .._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
+from .._sensor import Sensor
+from .._units import MAX_SAMPLE_RATE, parameter_unit
 
 VERSION = 1
 
@@ -234,6 +235,11 @@ def parse_model(document: Mapping[str, Any], *, path=None) -> Model:
 def load_model(path: str | Path) -> Model:
     """Read and validate a model file; `InputError` names the file and what is wrong."""
     return parse_model(read_json(path, "model"), path=Path(path))
+
+
+def write_model(path: str | Path, document: Mapping[str, Any], *, force: bool = False) -> None:
+    """Write a MODEL.json atomically (an existing file only with `force`)."""
+    write_json(path, document, force=force)
 
 
 def model_document(

@@ -71,11 +71,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._data import TrialData, local_states
+from .._parameters import Parameterisation
 from . import _multistart, _shooting
-from ._data import TrialData, local_states
 from ._levenberg_marquardt import levenberg_marquardt
 from ._output_error import _count, predict, split, step_bound
-from ._parameters import Parameterisation
 from ._problem import Layout, TrialProblem, _segment, trial_problem
 
 CHUNK = 8  # replicates refitted side by side in one compiled call

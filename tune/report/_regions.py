@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._stability import stability_limit
+from .._stability import stability_limit
 
 
 def stability_boundary(

@@ -36,8 +36,8 @@ from jaxtyping import Array, Float
 import diffsim
 from diffsim import controllers
 
-from ._data import TrialData
-from ._parameters import Parameterisation
+from .._data import TrialData
+from .._parameters import Parameterisation
 
 _DIVERGED = 1e8  # residual of a sample whose simulation diverged [noise units]
 _CONTINUITY = 10.0  # weight of a continuity gap relative to one sample's position error

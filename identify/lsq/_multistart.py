@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ._parameters import Parameterisation
+from .._parameters import Parameterisation
 
 # Parameters whose cost is a washboard (restarted along), where free.
 WASHBOARD = ("stribeck_velocity",)

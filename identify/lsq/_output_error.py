@@ -17,9 +17,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._parameters import Parameterisation
 from . import _shooting
 from ._levenberg_marquardt import levenberg_marquardt
-from ._parameters import Parameterisation
 from ._problem import Layout as Layout
 from ._problem import TrialProblem as TrialProblem
 from ._problem import joint_of as joint_of

@@ -1,6 +1,11 @@
-"""Parameter samples (a posterior) from an .npz file, validated, as [n, p] and p names.
+"""POSTERIOR: the `.npz` of parameter samples beside a MODEL.json (MODEL.posterior.npz).
 
-Two layouts are read:
+Written by `identify`'s MCMC (`write_samples`): `samples` [n, p] and `names` [p] in SI units,
+`units`, `log_prob` [n], `thetas` [n, theta], `trace` [steps, walkers, p], `trace_steps`,
+`burn_in`; MODEL.json's "mcmc" key names the file (`samples_file`). Read whole by the report
+(`read_samples`) and, as [n, p] joint parameters, by tune (`load_posterior`).
+
+Two layouts are read by `load_posterior`:
 
 - `samples` [n, p] with `names` [p] (strings), as `identify`'s MCMC writes (`write_samples`;
   its `noise_std.*` columns are dropped);
@@ -9,13 +14,61 @@ Two layouts are read:
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import diffsim
-from diffsim._model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
-from identify._priors import NOISE_PREFIX
+
+from .._files import atomic_open
+from .model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
+
+# The columns of the noise of each channel ("noise_std.position") that the MCMC samples
+# beside the joint parameters.
+NOISE_PREFIX = "noise_std."
+
+
+def samples_path(model_path: str | os.PathLike) -> Path:
+    """MODEL.json -> MODEL.posterior.npz (beside it)."""
+    path = Path(model_path)
+    return path.with_name(path.stem + ".posterior.npz")
+
+
+def write_samples(path: str | os.PathLike, posterior, *, force: bool = False) -> None:
+    """The compressed `.npz` of samples, atomically: `samples` [n, p] and `names` [p] (SI
+    units), `units`, `log_prob` [n], `thetas` [n, theta] and `trace` [steps, walkers, p].
+    `posterior`: an `identify.Posterior` (read by attribute)."""
+    with atomic_open(path, "wb", force=force) as f:
+        np.savez_compressed(
+            f,
+            samples=posterior.samples,
+            names=np.array(posterior.names),
+            units=np.array([posterior.units[n] for n in posterior.names]),
+            log_prob=posterior.log_prob,
+            thetas=posterior.thetas,
+            trace=posterior.trace,
+            trace_steps=posterior.trace_steps,
+            burn_in=np.array(posterior.chain.burn),
+        )
+
+
+def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarray] | None:
+    """Every array of the posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if
+    the model names none or the file is absent."""
+    name = document.get("mcmc", {}).get("samples_file")
+    if not name:
+        return None
+    path = Path(model_path).with_name(name)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError) as e:
+        raise diffsim.InputError(f"not a readable samples file ({e})", path=path) from None
 
 
 def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:

@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import scipy.signal
 
-from ._data import TrialData
+from .._data import TrialData
 
 _BORDER = 50  # samples dropped at each end: filtfilt and central differences ring there
 

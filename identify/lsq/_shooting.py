@@ -30,7 +30,7 @@ from jaxtyping import Array, Float, Int
 import diffsim
 from diffsim import controllers
 
-from ._parameters import Parameterisation
+from .._parameters import Parameterisation
 from ._problem import (
     Layout,
     TrialProblem,

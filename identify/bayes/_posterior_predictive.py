@@ -18,9 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._traces import MAX_POINTS, stride
+from ..lsq._output_error import joint_of, simulate_problem
 from ._log_posterior import LogPosterior
-from ._output_error import joint_of, simulate_problem
-from ._traces import MAX_POINTS, stride
 
 QUANTILES = (0.05, 0.5, 0.95)
 

@@ -1,8 +1,8 @@
 """sample_posterior(fit) -> Posterior: MCMC from the least-squares optimum, and its outputs.
 
 The chain starts at the output-error optimum of `identify` (walkers drawn from the
-Gauss-Newton approximation about it), samples the log-posterior of `identify._log_posterior`
-with emcee (`identify._mcmc`), and is summarised in physical units:
+Gauss-Newton approximation about it), samples the log-posterior of `identify.bayes._log_posterior`
+with emcee (`identify.bayes._mcmc`), and is summarised in physical units:
 
 - MODEL.json: `parameters[name]["posterior"] = {mean, std, q05, q50, q95}` beside the
   least-squares values, and a top-level "mcmc" key with the diagnostics, the priors, the
@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from diffsim import InputError
-from diffsim._files import atomic_open
 from diffsim._units import parameter_unit, role_unit
+from diffsim.documents.posterior import samples_path, write_samples
 
 from . import _mcmc, _posterior_predictive, _priors
 from ._log_posterior import (
@@ -41,7 +41,7 @@ from ._log_posterior import (
 )
 
 if TYPE_CHECKING:
-    from ._identify import ModelFit
+    from .._identify import ModelFit
 
 _TRACE_STEPS = 1000
 MAX_SAMPLED_NUISANCE = 16
@@ -82,12 +82,6 @@ class Posterior:
             }
             for i, n in enumerate(self.names)
         }
-
-
-def samples_path(model_path: str | os.PathLike) -> Path:
-    """MODEL.json -> MODEL.posterior.npz (beside it)."""
-    path = Path(model_path)
-    return path.with_name(path.stem + ".posterior.npz")
 
 
 def checkpoint_path(model_path: str | os.PathLike) -> Path:
@@ -164,7 +158,7 @@ def sample_problem(
         problem: the optimum and layout the least-squares fit kept (`ModelFit.problem`).
         trial_names: the name of each trial (channel) of the problem, in order.
         std: least-squares standard deviations (they size the default priors).
-        priors: a PRIORS.toml (`identify._priors`) overriding the defaults.
+        priors: a PRIORS.toml (`identify.bayes._priors`) overriding the defaults.
         walkers: ensemble size (default max(32, 2 x dimensions + 2), even).
         steps: chain length, counting a resumed part, or "auto" (until 50 tau).
         seed: for the walkers' start and emcee's moves.
@@ -401,23 +395,6 @@ def posterior_document(
     )
     document["mcmc"] = diagnostics
     return document
-
-
-def write_samples(path: str | os.PathLike, posterior: Posterior, *, force: bool = False) -> None:
-    """The compressed `.npz` of samples, atomically: `samples` [n, p] and `names` [p] (SI
-    units), `units`, `log_prob` [n], `thetas` [n, theta] and `trace` [steps, walkers, p]."""
-    with atomic_open(path, "wb", force=force) as f:
-        np.savez_compressed(
-            f,
-            samples=posterior.samples,
-            names=np.array(posterior.names),
-            units=np.array([posterior.units[n] for n in posterior.names]),
-            log_prob=posterior.log_prob,
-            thetas=posterior.thetas,
-            trace=posterior.trace,
-            trace_steps=posterior.trace_steps,
-            burn_in=np.array(posterior.chain.burn),
-        )
 
 
 # -- the `diffsim identify --mcmc` step ----------------------------------------------------------

@@ -67,13 +67,14 @@ def run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)
     if args.task == "walking":
         return _walking(args)
-    from .._errors import InputError
-    from .._files import check_writable, write_json
-    from .._model import load_model
+    from diffsim._errors import InputError
+    from diffsim._files import check_writable
+    from diffsim.documents.gains import write_gains
+    from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
-    from ._rate import controller_rate
+    from diffsim._cli._rate import controller_rate
 
     rate = controller_rate(model, args.rate, args.model)
     for name in ("margin", "target_stiffness", "target_damping", "amplitude"):
@@ -101,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--{name.replace('_', '-')} {value} must be > 0")
 
     import tune
-    from tune._posterior import load_posterior
+    from diffsim.documents.posterior import load_posterior
 
     joint = model.joint
     structure, baseline = _structure(args, model)
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
             else None,
         },
     )
-    write_json(args.output, document, force=args.force)
+    write_gains(args.output, document, force=args.force)
     _print(result, args.output)
     return 0
 
@@ -146,8 +147,8 @@ def _check_finite(result, joint) -> None:
     """A simulation that diverged while tuning leaves NaN gains: say so, write nothing."""
     import math
 
-    from .._errors import SimulationError
-    from .._model import joint_parameters
+    from diffsim._errors import SimulationError
+    from diffsim.documents.model import joint_parameters
 
     values = {**result.gains, "objective": result.performance.get("objective", math.nan)}
     bad = [f"{n}={v:g}" for n, v in values.items() if not math.isfinite(v)]
@@ -197,7 +198,7 @@ def _task(args, joint, rate):
     k_star = args.target_stiffness or 0.25 * 2 * b / period
     c_star = args.target_damping or 1.25 * b
     if not (k_star > 0 and c_star > 0):
-        from .._errors import InputError
+        from diffsim._errors import InputError
 
         raise InputError("--target-stiffness and --target-damping must be > 0")
     amplitude = 0.1 * k_star if args.amplitude is None else args.amplitude
@@ -209,9 +210,9 @@ def _reference(path, trial_name, rate):
     """The reference (else position) channel of a recorded trial, resampled to `rate`."""
     import numpy as np
 
-    from .._errors import InputError
-    from .._mcap import read_recording
-    from .._simulate import trial_inputs
+    from diffsim._errors import InputError
+    from diffsim._mcap import read_recording
+    from diffsim._simulate import trial_inputs
 
     recording = read_recording(path)
     trials = [t for t in recording.trials if trial_name in (None, t.name)]
@@ -260,10 +261,11 @@ def _walking(args: argparse.Namespace) -> int:
     """`--task walking`: the leg's finite-state controller gains (tune._walking)."""
     import math
 
-    from .._errors import InputError
-    from .._files import check_writable, write_json
-    from .._model import load_model
-    from ._rate import controller_rate
+    from diffsim._cli._rate import controller_rate
+    from diffsim._errors import InputError
+    from diffsim._files import check_writable
+    from diffsim.documents.gains import write_gains
+    from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
@@ -293,11 +295,11 @@ def _walking(args: argparse.Namespace) -> int:
         progress=lambda k, v: print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg"),
     )
     if not math.isfinite(result.performance["objective"]):
-        from .._errors import SimulationError
+        from diffsim._errors import SimulationError
 
         raise SimulationError("walking diverged for every gain tried; nothing written")
     document = walking_gains_document(result, extra={"model": str(args.model)})
-    write_json(args.output, document, force=args.force)
+    write_gains(args.output, document, force=args.force)
     _print_walking(result, args.output)
     return 0
 

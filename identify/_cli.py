@@ -101,11 +101,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _trials(paths, names, joint):
     """The trials of the recordings at `paths` (those called `names`, if given), walking trials
     expanded to `joint`'s swings, each checked now and named by its file (not after a fit)."""
+    from diffsim._errors import InputError
+    from diffsim._mcap import read_recording
     from identify._data import trial_data
     from identify._walking import expand
-
-    from .._errors import InputError
-    from .._mcap import read_recording
 
     recorded = [(path, t) for path in paths for t in read_recording(path).trials]
     if names:
@@ -194,16 +193,16 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
+    from diffsim._files import check_writable
+    from diffsim.documents.model import write_model
     from identify import identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
-    from .._files import check_writable, write_json
-
     check_writable(args.output, force=args.force)  # before any work
     request = None
     if args.mcmc or args.resume:
-        from identify._posterior import mcmc_request
+        from identify.bayes._posterior import mcmc_request
 
         request = mcmc_request(
             args.output,
@@ -237,14 +236,14 @@ def run(args: argparse.Namespace) -> int:
         )
     document = result_document(result)
     if request is not None:
-        from identify._posterior import sample_for_model
+        from identify.bayes._posterior import sample_for_model
 
         document, posterior = sample_for_model(
             result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
         )
         for warning in document["mcmc"]["warnings"]:
             print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
-    write_json(args.output, document, force=args.force)
+    write_model(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {warning}", file=sys.stderr)

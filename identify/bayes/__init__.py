@@ -1,0 +1,1 @@
+"""The posterior: priors, the log posterior, ensemble MCMC, the posterior predictive."""

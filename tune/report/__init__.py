@@ -1,0 +1,42 @@
+"""The report: documents (MODEL.json, its posterior samples, GAINS.json) rendered as one
+self-contained HTML page of sections of text, figures (PNG embedded as base64) and tables.
+
+`_html` (the page, generic: it knows nothing of models or gains), `_sections` (the sections of
+a model and of its gains), `_figures` and `_regions` (matplotlib figures), `_cli` (the
+`diffsim report` subcommand). It reads documents only, so it needs neither the recordings nor
+a fit; it sits in tune, the top layer, because it draws both identify's and tune's results.
+One file, no external resources, readable offline.
+
+Names are loaded on first use (PEP 562): Jinja2 and matplotlib only when a page is drawn.
+"""
+
+import importlib
+
+_EXPORTS = {
+    "Image": "._html",
+    "Paragraph": "._html",
+    "Section": "._html",
+    "Table": "._html",
+    "Warnings": "._html",
+    "render": "._html",
+    "model_report": "._sections",
+    "gains_section": "._sections",
+    "regions_figure": "._regions",
+    "stability_boundary": "._regions",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    try:
+        module_name = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'tune.report' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module_name, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__
