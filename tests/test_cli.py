@@ -3,8 +3,8 @@ it register (entry-point group `diffsim.commands`), in the order of the data flo
 `--help`; and the layers pointing one way (nothing under diffsim/ imports identify or tune)."""
 
 import ast
-import re
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +31,12 @@ def test_help_lists_all_eight_and_imports_no_jax():
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=ROOT, check=True
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        check=True,
     ).stdout
     listed = [m[1] for m in re.finditer(r"^    (\S+)", out, re.M)]  # not the wrapped help lines
     assert [name for name in listed if name in ALL] == ALL

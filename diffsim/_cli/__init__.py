@@ -45,7 +45,14 @@ def _parser() -> argparse.ArgumentParser:
         description="Differentiable actuator and leg simulator: import logs, identify, tune.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module_name in commands().items():
+    found = commands()
+    if found.keys() == CORE.keys():  # the install's metadata predates the group
+        print(
+            f"diffsim: no subcommands registered in the entry-point group {GROUP!r}: "
+            "reinstall the package (pip install -e .) to get identify, report, passivity, tune",
+            file=sys.stderr,
+        )
+    for name, module_name in found.items():
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as e:
