@@ -193,8 +193,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from diffsim._files import check_writable
-    from diffsim.documents.model import write_model
+    from diffsim._files import check_writable, write_json
     from identify import identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
@@ -243,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
         )
         for warning in document["mcmc"]["warnings"]:
             print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
-    write_model(args.output, document, force=args.force)
+    write_json(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {warning}", file=sys.stderr)

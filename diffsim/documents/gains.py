@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import InputError
-from .._files import read_json, write_json
+from .._files import read_json
 
 VERSION = 1
 
@@ -40,8 +40,3 @@ def check_gains(document: Any, *, path=None) -> dict:
 def read_gains(path: str | os.PathLike) -> dict:
     """Read and check a GAINS.json; `InputError` names the file and what is wrong."""
     return check_gains(read_json(path, "gains"), path=Path(path))
-
-
-def write_gains(path: str | os.PathLike, document: dict, *, force: bool = False) -> None:
-    """Write a GAINS.json atomically (an existing file only with `force`)."""
-    write_json(path, document, force=force)

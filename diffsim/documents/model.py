@@ -21,7 +21,7 @@ from typing import Any
 
 from .. import controllers as C
 from .._errors import InputError
-from .._files import read_json, write_json
+from .._files import read_json
 from .._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
 from .._sensor import Sensor
 from .._units import MAX_SAMPLE_RATE, parameter_unit
@@ -235,11 +235,6 @@ def parse_model(document: Mapping[str, Any], *, path=None) -> Model:
 def load_model(path: str | Path) -> Model:
     """Read and validate a model file; `InputError` names the file and what is wrong."""
     return parse_model(read_json(path, "model"), path=Path(path))
-
-
-def write_model(path: str | Path, document: Mapping[str, Any], *, force: bool = False) -> None:
-    """Write a MODEL.json atomically (an existing file only with `force`)."""
-    write_json(path, document, force=force)
 
 
 def model_document(

@@ -31,46 +31,6 @@ from .model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
 NOISE_PREFIX = "noise_std."
 
 
-def samples_path(model_path: str | os.PathLike) -> Path:
-    """MODEL.json -> MODEL.posterior.npz (beside it)."""
-    path = Path(model_path)
-    return path.with_name(path.stem + ".posterior.npz")
-
-
-def write_samples(path: str | os.PathLike, posterior, *, force: bool = False) -> None:
-    """The compressed `.npz` of samples, atomically: `samples` [n, p] and `names` [p] (SI
-    units), `units`, `log_prob` [n], `thetas` [n, theta] and `trace` [steps, walkers, p].
-    `posterior`: an `identify.Posterior` (read by attribute)."""
-    with atomic_open(path, "wb", force=force) as f:
-        np.savez_compressed(
-            f,
-            samples=posterior.samples,
-            names=np.array(posterior.names),
-            units=np.array([posterior.units[n] for n in posterior.names]),
-            log_prob=posterior.log_prob,
-            thetas=posterior.thetas,
-            trace=posterior.trace,
-            trace_steps=posterior.trace_steps,
-            burn_in=np.array(posterior.chain.burn),
-        )
-
-
-def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarray] | None:
-    """Every array of the posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if
-    the model names none or the file is absent."""
-    name = document.get("mcmc", {}).get("samples_file")
-    if not name:
-        return None
-    path = Path(model_path).with_name(name)
-    if not path.exists():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
-    except (OSError, ValueError) as e:
-        raise diffsim.InputError(f"not a readable samples file ({e})", path=path) from None
-
-
 def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
     """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample."""
     path = Path(path)
@@ -137,3 +97,43 @@ def _checked(samples, names, path) -> np.ndarray:
                 f"parameter {name!r}, sample {k}: value {column[k]} is not physical", path=path
             )
     return samples
+
+
+def samples_path(model_path: str | os.PathLike) -> Path:
+    """MODEL.json -> MODEL.posterior.npz (beside it)."""
+    path = Path(model_path)
+    return path.with_name(path.stem + ".posterior.npz")
+
+
+def write_samples(path: str | os.PathLike, posterior, *, force: bool = False) -> None:
+    """The compressed `.npz` of samples, atomically: `samples` [n, p] and `names` [p] (SI
+    units), `units`, `log_prob` [n], `thetas` [n, theta] and `trace` [steps, walkers, p].
+    `posterior`: an `identify.Posterior` (read by attribute)."""
+    with atomic_open(path, "wb", force=force) as f:
+        np.savez_compressed(
+            f,
+            samples=posterior.samples,
+            names=np.array(posterior.names),
+            units=np.array([posterior.units[n] for n in posterior.names]),
+            log_prob=posterior.log_prob,
+            thetas=posterior.thetas,
+            trace=posterior.trace,
+            trace_steps=posterior.trace_steps,
+            burn_in=np.array(posterior.chain.burn),
+        )
+
+
+def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarray] | None:
+    """Every array of the posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if
+    the model names none or the file is absent."""
+    name = document.get("mcmc", {}).get("samples_file")
+    if not name:
+        return None
+    path = Path(model_path).with_name(name)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError) as e:
+        raise diffsim.InputError(f"not a readable samples file ({e})", path=path) from None

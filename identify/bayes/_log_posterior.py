@@ -23,7 +23,7 @@ The sampled vector is theta = [x, z, u]:
 with r_i = (simulated - measured) / noise_c the least-squares residuals, f the standard normal or
 Student-t density, and g_j the multiple-shooting continuity gaps, kept as the fit weighs them
 (a soft constraint that ties segment ends to the next segment's start, not data). The prior is
-of the physical values (`identify.bayes._priors`); the Jacobian terms make it one in theta.
+of the physical values (`identify._priors`); the Jacobian terms make it one in theta.
 
 Autocorrelated residuals (model error, encoder quantisation) make the white-noise likelihood
 far too sharp. With `adjust` = C the likelihood is evaluated at x* + C (x - x*) (Ribatet,

@@ -2,7 +2,7 @@
 
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
-`identify.bayes._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
+`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
 The moves are emcee's differential-evolution mixture (DEMove 0.8, DESnookerMove 0.2, as
 emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
@@ -168,7 +168,7 @@ def sharded_log_prob(
 @dataclasses.dataclass(frozen=True)
 class _Sharded:
     """A log-posterior whose `batched` places the walker axis on the mesh first: a wrapper,
-    so `identify.bayes._log_posterior` stays device-agnostic."""
+    so `identify._log_posterior` stays device-agnostic."""
 
     posterior: LogPosterior
     mesh: Mesh

@@ -68,8 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.task == "walking":
         return _walking(args)
     from diffsim._errors import InputError
-    from diffsim._files import check_writable
-    from diffsim.documents.gains import write_gains
+    from diffsim._files import check_writable, write_json
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
@@ -138,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
             else None,
         },
     )
-    write_gains(args.output, document, force=args.force)
+    write_json(args.output, document, force=args.force)
     _print(result, args.output)
     return 0
 
@@ -263,8 +262,7 @@ def _walking(args: argparse.Namespace) -> int:
 
     from diffsim._cli._rate import controller_rate
     from diffsim._errors import InputError
-    from diffsim._files import check_writable
-    from diffsim.documents.gains import write_gains
+    from diffsim._files import check_writable, write_json
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
@@ -299,7 +297,7 @@ def _walking(args: argparse.Namespace) -> int:
 
         raise SimulationError("walking diverged for every gain tried; nothing written")
     document = walking_gains_document(result, extra={"model": str(args.model)})
-    write_gains(args.output, document, force=args.force)
+    write_json(args.output, document, force=args.force)
     _print_walking(result, args.output)
     return 0
 
