@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 import diffsim as ds
-from diffsim._model import Model
 from diffsim._synthetic import synthetic_recording
-from identify import _multistart as M
-from identify import _output_error as O
+from diffsim.documents.model import Model
 from identify import identify
 from identify._parameters import parameterise
+from identify.lsq import _multistart as M
+from identify.lsq import _output_error as O
 
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
 SWING_GRAVITY = 2.0  # [N m]

@@ -7,7 +7,6 @@ import json
 import math
 
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 import diffsim
@@ -82,13 +81,16 @@ def test_infeasible_velocity_limit_exits_3_with_one_line(tmp_path, capsys):
 
 
 def test_the_reports_region_is_the_passivity_commands_for_a_geared_model(tmp_path, capsys):
-    from diffsim._cli.report import regions_loop
+    from tune.report._sections import regions_loop
 
     model = _model(tmp_path, gear_ratio=10.0, motor_inertia=1e-4, motor_damping=2e-3, delay=1)
     document = json.loads(model.read_text())
     gains = {"sample_rate": RATE, "gains": {"kp": {"value": 100.0}, "kd": {"value": 0.1}}}
-    loop = regions_loop(document, gains)
-    assert main(["passivity", str(model), "--rate", "1000", "--kp", "100", "--kd", "0.1", "--json"]) == 0
+    loop = regions_loop(gains, document)
+    assert (
+        main(["passivity", str(model), "--rate", "1000", "--kp", "100", "--kd", "0.1", "--json"])
+        == 0
+    )
     answer = json.loads(capsys.readouterr().out)
     b = 0.3 + 10.0**2 * 2e-3  # link + n^2 motor damping
     assert answer["damping"] == pytest.approx(b) and float(loop.damping) == pytest.approx(b)

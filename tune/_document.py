@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from diffsim._files import jsonable
+from diffsim.documents.gains import VERSION as GAINS_VERSION
 
 from . import _objectives as O
 from ._optimise import TunedGains
@@ -16,7 +17,7 @@ def gains_document(result: TunedGains, *, extra: Mapping[str, Any] | None = None
     """The GAINS.json document (version 1) of a tuning result."""
     unit = {n: O.gain_unit(n, result.kind) for n in result.gains}
     doc = {
-        "version": 1,
+        "version": GAINS_VERSION,
         "controller": result.structure,
         "task": result.task,
         "status": result.status,

@@ -21,7 +21,6 @@ samples that meet it. Samples lie along a 1-D device mesh (padded rows weigh zer
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -40,6 +39,8 @@ from ._options import Constraints, Solver, default_margin
 from ._problem import Problem, Static, constraint_names, objective_scale
 from ._solver import solve
 from ._verify import spread, traces, verify
+
+DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,8 +139,8 @@ def tune(
     baseline: Mapping[str, float] | None = None,
     samples: Float[Array, "n p"] | None = None,
     names: Sequence[str] | None = None,
-    constraints: Constraints = Constraints(),
-    solver: Solver = Solver(),
+    constraints: Constraints = DEFAULT_CONSTRAINTS,
+    solver: Solver = DEFAULT_SOLVER,
     mesh: Mesh | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> TunedGains:
@@ -168,7 +169,9 @@ def tune(
             "parameter 'structure': the admittance controller is tuned for the impedance task only"
         )
     joints, damping = _joints_and_damping(joint, samples, names, constraints.fraction)
-    margin = default_margin(joint.total_damping) if constraints.margin is None else constraints.margin
+    margin = (
+        default_margin(joint.total_damping) if constraints.margin is None else constraints.margin
+    )
     if not damping - margin > 0:
         raise diffsim.InputError(
             f"parameter 'damping': b = {damping:.6g} leaves no passive gains with margin {margin}"
@@ -229,7 +232,9 @@ def tune(
     restored = None
     if not _feasible(report):
         restored = _restore(
-            outcome.x, lower / scale, lambda x: verify(joint, robust_joints, task, structure, gains_of(x), **check)
+            outcome.x,
+            lower / scale,
+            lambda x: verify(joint, robust_joints, task, structure, gains_of(x), **check),
         )
         if restored is not None:
             tuned, report = gains_of(restored[0]), restored[1]

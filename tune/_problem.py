@@ -89,7 +89,7 @@ def terms(x, problem: Problem, static: Static) -> tuple[Float[Array, ""], Float[
     )
     requirement = static.stability
     for kh in requirement.human_stiffness:
-        radii = jax.vmap(lambda lp: lp.requirement_radii(g["kp"], g["kd"], kh, requirement))(
+        radii = jax.vmap(lambda lp, k=kh: lp.requirement_radii(g["kp"], g["kd"], k, requirement))(
             loop
         )
         radii = radii.at[:, 0].divide(1.0 - requirement.radius_margin)

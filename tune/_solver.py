@@ -28,9 +28,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
-from ._projection import project_halfspace_box
 from ._options import Solver
 from ._problem import Problem, Static, terms
+from ._projection import project_halfspace_box
 
 MU_START, MU_MAX, GROWTH = 100.0, 1e8, 10.0
 
@@ -137,9 +137,7 @@ def _advance(carry: Carry, until, problem: Problem, static: Static, tol, inner_m
     def going(c):
         return (c.state.iter_num < until) & ~c.done
 
-    return jax.lax.while_loop(
-        going, lambda c: _step(c, problem, static, tol, inner_maxiter), carry
-    )
+    return jax.lax.while_loop(going, lambda c: _step(c, problem, static, tol, inner_maxiter), carry)
 
 
 @functools.partial(jax.jit, static_argnames="static")
@@ -166,7 +164,9 @@ def solve(
     if options.checkpoint is not None:
         key = fingerprint(x0, problem, static, (tol, options.inner_maxiter))
     if options.resume:
-        template = jax.eval_shape(functools.partial(_start, static=static, tol=tol, m=m), x0, problem)
+        template = jax.eval_shape(
+            functools.partial(_start, static=static, tol=tol, m=m), x0, problem
+        )
         carry = read_checkpoint(options.checkpoint, template, key)
         say(f"resuming tuning at iteration {int(carry.state.iter_num)} from {options.checkpoint}")
     else:

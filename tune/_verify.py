@@ -61,8 +61,9 @@ def stability_entries(
         }
         out[f"{prefix}gain_margin_kh_{kh:g}"] = {
             "human_stiffness": kh,
-            "margin": math.inf if gm is None and m["gain_margin"] > 1 else (gm or -math.inf)
-            - requirement.min_gain_margin_db,
+            "margin": math.inf
+            if gm is None and m["gain_margin"] > 1
+            else (gm or -math.inf) - requirement.min_gain_margin_db,
             "unit": "dB",
             "required": requirement.min_gain_margin_db,
             "ok": ok["gain_margin"],

@@ -8,6 +8,7 @@ import numpy as np
 
 from diffsim import leg
 from diffsim._files import jsonable
+from diffsim.documents.gains import VERSION as GAINS_VERSION
 
 from ._walking import JOINTS, STATES, WalkingTuned
 
@@ -17,7 +18,7 @@ def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -
     "STATE.JOINT.kp|kd|theta_d" with units, as `tune.gains_document`'s."""
 
     doc = {
-        "version": 1,
+        "version": GAINS_VERSION,
         "controller": "walking_fsm",
         "task": "walking",
         "speed": result.speed,

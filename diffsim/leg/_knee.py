@@ -24,7 +24,7 @@ LINK_PARAMETERS = ("inertia", "gravity", "gravity_angle")  # MuJoCo's links carr
 def knee_joints(joint: Joint, names: Iterable[str], *, path=None) -> LegJoints:
     """Elery's leg with `joint`'s parameters `names` (less the link's) and friction model at
     the knee; Elery's ankle. `InputError` for prismatic, LuGre or a drive delay."""
-    from .._model import joint_parameters
+    from ..documents.model import joint_parameters
 
     if joint.kind != "rotary":
         raise InputError(
@@ -46,4 +46,3 @@ def knee_joints(joint: Joint, names: Iterable[str], *, path=None) -> LegJoints:
     knee = replace(joints.knee, **joint_parameters(joint, keep))
     knee = dataclasses.replace(knee, friction=joint.friction)
     return dataclasses.replace(joints, knee=knee)
-

@@ -12,8 +12,8 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from ._loop import SampledLoop
-from ._options import HUMAN_STIFFNESS
+from .._loop import SampledLoop
+from .._options import HUMAN_STIFFNESS
 
 
 def stability_boundary(loop: SampledLoop, kd: np.ndarray, human_stiffness: float) -> np.ndarray:

@@ -47,8 +47,8 @@ import jax.scipy.special as jsp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._output_error import Layout, TrialProblem, joint_of, trial_residuals
-from ._parameters import Parameterisation
+from .._parameters import Parameterisation
+from ..lsq._output_error import Layout, TrialProblem, joint_of, trial_residuals
 from ._priors import NOISE_PREFIX, Likelihood, Prior
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-
 import sys
 
 from .passivity import floats
@@ -92,13 +91,13 @@ def run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)
     if args.task == "walking":
         return _walking(args)
-    from .._errors import InputError
-    from .._files import check_writable, write_json
-    from .._model import load_model
+    from diffsim._errors import InputError
+    from diffsim._files import check_writable, write_json
+    from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
-    from ._rate import controller_rate
+    from diffsim._cli._rate import controller_rate
 
     rate = controller_rate(model, args.rate, args.model)
     for name in ("margin", "target_stiffness", "target_damping", "amplitude", "min_gain_margin"):
@@ -128,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--min-phase-margin {args.min_phase_margin} must be in [0, 180) deg")
 
     import tune
-    from tune._posterior import load_posterior
+    from diffsim.documents.posterior import load_posterior
 
     joint = model.joint
     structure, baseline = _structure(args, model)
@@ -177,8 +176,10 @@ def run(args: argparse.Namespace) -> int:
     _print(result)
     if not feasible:
         name, margin = result.binding
-        written = f"written to {args.output} (--allow-infeasible)" if args.allow_infeasible else (
-            "nothing written (--allow-infeasible writes them)"
+        written = (
+            f"written to {args.output} (--allow-infeasible)"
+            if args.allow_infeasible
+            else ("nothing written (--allow-infeasible writes them)")
         )
         if args.allow_infeasible:
             write_json(args.output, document, force=args.force)
@@ -197,15 +198,17 @@ def _unit(result, name) -> str:
     entry = result.constraints.get(name.split(" ")[0], {})
     if name.endswith("(share of samples)"):
         return "share of samples"
-    return entry.get("unit") or ("N m" if name == "torque_limit" else "rad/s" if name == "velocity_limit" else "")
+    return entry.get("unit") or (
+        "N m" if name == "torque_limit" else "rad/s" if name == "velocity_limit" else ""
+    )
 
 
 def _check_finite(result, joint) -> None:
     """A simulation that diverged while tuning leaves NaN gains: say so, write nothing."""
     import math
 
-    from .._errors import SimulationError
-    from .._model import joint_parameters
+    from diffsim._errors import SimulationError
+    from diffsim.documents.model import joint_parameters
 
     values = {**result.gains, "objective": result.performance.get("objective", math.nan)}
     bad = [f"{n}={v:g}" for n, v in values.items() if not math.isfinite(v)]
@@ -254,7 +257,7 @@ def _task(args, joint, rate):
     k_star = args.target_stiffness or k_default
     c_star = args.target_damping or c_default
     if not (k_star > 0 and c_star > 0):
-        from .._errors import InputError
+        from diffsim._errors import InputError
 
         raise InputError("--target-stiffness and --target-damping must be > 0")
     amplitude = 0.1 * k_star if args.amplitude is None else args.amplitude
@@ -266,9 +269,9 @@ def _reference(path, trial_name, rate):
     """The reference (else position) channel of a recorded trial, resampled to `rate`."""
     import numpy as np
 
-    from .._errors import InputError
-    from .._mcap import read_recording
-    from .._simulate import trial_inputs
+    from diffsim._errors import InputError
+    from diffsim._mcap import read_recording
+    from diffsim._simulate import trial_inputs
 
     recording = read_recording(path)
     trials = [t for t in recording.trials if trial_name in (None, t.name)]
@@ -304,7 +307,11 @@ def _print(result) -> None:
         print(f"  {name:22s} {value:12.6g}   (baseline {result.baseline[name]:.6g})")
     print(
         f"objective ({result.objective_name}): {p[mean]:.6g}, baseline {q[mean]:.6g}"
-        + (f"; rmse {p['rmse']:.6g} (baseline {q['rmse']:.6g})" if result.task == "impedance" else "")
+        + (
+            f"; rmse {p['rmse']:.6g} (baseline {q['rmse']:.6g})"
+            if result.task == "impedance"
+            else ""
+        )
     )
     active = {n: v for n, v in o["multipliers"].items() if v > 0}
     print(
@@ -343,10 +350,10 @@ def _walking(args: argparse.Namespace) -> int:
     """`--task walking`: the leg's finite-state controller gains (tune._walking)."""
     import math
 
-    from .._errors import InputError
-    from .._files import check_writable, write_json
-    from .._model import load_model
-    from ._rate import controller_rate
+    from diffsim._cli._rate import controller_rate
+    from diffsim._errors import InputError
+    from diffsim._files import check_writable, write_json
+    from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
@@ -377,7 +384,7 @@ def _walking(args: argparse.Namespace) -> int:
         progress=lambda k, v: print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg"),
     )
     if not math.isfinite(result.performance["objective"]):
-        from .._errors import SimulationError
+        from diffsim._errors import SimulationError
 
         raise SimulationError("walking diverged for every gain tried; nothing written")
     document = walking_gains_document(result, extra={"model": str(args.model)})

@@ -12,15 +12,15 @@ and the `.npz` of samples, so the report needs neither the recordings nor JAX.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from diffsim._report import Image, Paragraph, Section, Table, Warnings, render
+from identify._selection import CORRELATION_LIMIT
 
 from . import _figures as F
-from ._selection import CORRELATION_LIMIT
+from ._html import Image, Paragraph, Section, Table, Warnings, render
 
 _CORNER_MAX = 8
 _SIGNED = ("offset", "gravity_angle")
@@ -317,8 +317,9 @@ def model_report(
     return render(title or "diffsim model report", sections, subtitle=intro)
 
 
-def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = None) -> Section:
-    """The gains of a GAINS.json: a table, the margins, and the region figure if given."""
+def gains_section(gains: Mapping[str, Any], document: Mapping[str, Any] | None = None) -> Section:
+    """The gains of a GAINS.json: a table, the margins, and the passive and stable regions on
+    the plant of the MODEL.json `document` (where the gains and the model have the terms)."""
     rows = [
         [
             n,
@@ -341,6 +342,35 @@ def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = 
                     ],
                 )
             )
-    if regions is not None:
-        blocks.append(_image(regions(), "passive and stable gain regions, the gains marked"))
+    figure = _regions(gains, document) if document is not None else None
+    if figure is not None:
+        blocks.append(_image(figure, "passive and stable gain regions, the gains marked"))
     return Section("Gains", blocks)
+
+
+def regions_loop(gains: Mapping[str, Any], document: Mapping[str, Any]):
+    """The `tune.SampledLoop` the region figure draws: the model's joint (total inertia and
+    damping, motor terms reflected through the gear, its drive delay) at the gains' rate, as
+    `diffsim passivity` and `tune` judge it; None without a K_p or a rate."""
+    kp = gains.get("gains", {}).get("kp", {}).get("value")
+    rate = gains.get("sample_rate")
+    if kp is None or not rate:
+        return None
+    from diffsim.documents.model import parse_model
+
+    from .._loop import SampledLoop  # JAX: only for a page with gains
+
+    return SampledLoop.from_joint(parse_model(document).joint, 1.0 / rate)
+
+
+def _regions(gains: Mapping[str, Any], document: Mapping[str, Any]):
+    """The region figure of the gains' PD law on the model's plant; None where the gains lack
+    a K_p or a rate."""
+    loop = regions_loop(gains, document)
+    if loop is None:
+        return None
+    from ._regions import regions_figure
+
+    kp = gains["gains"]["kp"]["value"]
+    kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
+    return regions_figure(loop, kp=kp, kd=kd)
