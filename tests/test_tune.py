@@ -10,6 +10,9 @@ import tune
 
 RATE = 1000.0
 PERIOD = 1 / RATE
+# Passivity and stability only: what these tests compare against was tuned without the
+# clinician's gain and phase margins (test_tune_constraints requires those).
+NO_MARGINS = tune.StabilityRequirement(min_gain_margin_db=0.0, min_phase_margin_deg=0.0)
 
 
 def test_projection_is_the_nearest_feasible_point():
@@ -46,7 +49,10 @@ def test_tracking_gains_are_safe_in_a_fresh_simulation_and_beat_the_baseline():
         tune.default_reference(RATE, duration=0.6), "track", torque_limit=20.0, substeps=2
     )
     result = tune.tune(
-        joint, task, structure="friction_feedforward", constraints=tune.Constraints(margin=0.04)
+        joint,
+        task,
+        structure="friction_feedforward",
+        constraints=tune.Constraints(margin=0.04, stability=NO_MARGINS),
     )
     g = result.gains
     print(
@@ -80,7 +86,7 @@ def _impedance_kd(damping):
     task = tune.Task(
         tune.impedance_chirp(RATE, 5.0, duration=0.6), "impedance", 100.0, 0.5, substeps=2
     )
-    result = tune.tune(joint, task, constraints=tune.Constraints(margin=0.01))
+    result = tune.tune(joint, task, constraints=tune.Constraints(margin=0.01, stability=NO_MARGINS))
     assert result.performance["impedance_error"] < result.baseline_performance["impedance_error"]
     return result
 
@@ -106,7 +112,7 @@ def test_robust_constraints_hold_for_99_percent_of_samples():
         task,
         samples=samples,
         names=("damping", "inertia"),
-        constraints=tune.Constraints(margin=0.02),
+        constraints=tune.Constraints(margin=0.02, stability=NO_MARGINS),
         solver=tune.Solver(maxiter=40),
     )
     r = result.robust

@@ -7,6 +7,7 @@ import json
 import math
 
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import diffsim
@@ -37,14 +38,18 @@ def _fresh(joint, task, gains):
 def test_a_binding_torque_limit_holds_in_a_fresh_simulation_with_the_margins():
     joint = diffsim.Joint(inertia=0.0696, damping=0.4169)
     reference = tune.default_reference(RATE, duration=0.4, amplitude=0.5)
-    task = tune.Task(reference, "track", torque_limit=0.3, substeps=2)
+    task = tune.Task(reference, "track", torque_limit=3.0, substeps=2)
     result = tune.tune(joint, task, solver=tune.Solver(maxiter=60))
     print(result.gains, result.optimiser["stop"], result.optimiser["residual"], result.warnings)
     baseline_peak = result.baseline_performance["peak_torque"]
-    assert baseline_peak > 0.3  # the start violates the limit: the constraint has work to do
+    assert baseline_peak > 3.0  # the start violates the limit: the constraint has work to do
     assert result.status == "feasible" and result.binding is None
     peak = float(jnp.max(jnp.abs(_fresh(joint, task, result.gains).command)))
-    assert peak <= 0.3 and peak > 0.2  # met, and not by giving up the tracking
+    assert peak <= 3.0
+    # Better than holding still (the phase margin at K_h = 100 N m/rad caps K_p hard).
+    assert result.performance["rmse"] < float(
+        np.sqrt(np.mean(np.asarray(reference.reference) ** 2))
+    )
     # The clinician's margins, recomputed here from the crossovers for every K_h.
     loop = tune.SampledLoop.from_joint(joint, PERIOD)
     for kh in tune.HUMAN_STIFFNESS:
@@ -67,7 +72,8 @@ def test_infeasible_velocity_limit_exits_3_with_one_line(tmp_path, capsys):
     # out of reach, and the answer says so instead of writing gains.
     model = _model(tmp_path)
     out = tmp_path / "GAINS.json"
-    args = ["tune", str(model), "--task", "impedance", "--duration", "0.3", "--substeps", "2"]
+    args = ["tune", str(model), "--rate", "1000", "--task", "impedance", "--duration", "0.3"]
+    args += ["--substeps", "2"]
     args += ["--velocity-limit", "1e-4", "--maxiter", "6", "-o", str(out)]
     assert main(args) == 3
     err = capsys.readouterr().err.strip().splitlines()

@@ -225,10 +225,12 @@ def tune(
     robust_joints = joints if samples is not None else None
     tuned = gains_of(outcome.x)
     report = verify(joint, robust_joints, task, structure, tuned, **check)
+    picked_best = False
     if not _feasible(report) and not np.array_equal(outcome.best_x, outcome.x):
         best = verify(joint, robust_joints, task, structure, gains_of(outcome.best_x), **check)
         if _worst(best)[1] > _worst(report)[1]:
             tuned, report = gains_of(outcome.best_x), best
+            picked_best = True
     restored = None
     if not _feasible(report):
         restored = _restore(
@@ -241,6 +243,11 @@ def tune(
     base = verify(joint, robust_joints, task, structure, start, **check)
     baseline_gains = {n: float(start[n]) for n in gain_names}
     warnings = _warnings(outcome, report, base, solver)
+    if picked_best:
+        warnings.append(
+            "the optimiser's last point misses a constraint; the gains are the least violating "
+            "point it met at a multiplier update instead"
+        )
     if restored is not None:
         warnings.append(
             f"the optimiser's last point misses a constraint; the gains are the last feasible "

@@ -32,7 +32,7 @@ from ._options import Solver
 from ._problem import Problem, Static, terms
 from ._projection import project_halfspace_box
 
-MU_START, MU_MAX, GROWTH = 100.0, 1e8, 10.0
+MU_START, MU_MAX, GROWTH = 10.0, 1e6, 10.0
 
 
 class Carry(NamedTuple):
@@ -62,10 +62,14 @@ class Outcome(NamedTuple):
     resumed_from: int
 
 
-def _lagrangian(x, multipliers, mu, problem: Problem, static: Static):
+def _lagrangian_and_constraints(x, multipliers, mu, problem: Problem, static: Static):
     f, g = terms(x, problem, static)
     shifted = jnp.maximum(multipliers + mu * g, 0.0)
-    return f + jnp.sum(shifted**2 - multipliers**2) / (2 * mu)
+    return f + jnp.sum(shifted**2 - multipliers**2) / (2 * mu), g
+
+
+def _lagrangian(x, multipliers, mu, problem: Problem, static: Static):
+    return _lagrangian_and_constraints(x, multipliers, mu, problem, static)[0]
 
 
 def _solver(problem: Problem, static: Static, tol: float):
@@ -101,10 +105,14 @@ def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxi
     due = (state.error <= tol) | (inner >= inner_maxiter)
 
     def update(_):
-        _, g = terms(x, problem, static)
+        # The KKT check at x itself (jaxopt's own residual can fall below tol when its line
+        # search runs out): the projected-gradient residual of L, and feasibility.
+        grad, g = jax.grad(_lagrangian_and_constraints, has_aux=True)(
+            x, carry.multipliers, carry.mu, problem, static
+        )
+        moved = project_halfspace_box(x - grad, problem.a, problem.c, *problem.bounds)
         v = _violation(g)
-        stationary = state.error <= tol
-        done = stationary & (v <= 0)
+        done = (jnp.linalg.norm(moved - x) <= tol) & (v <= 0)
         lam = jnp.maximum(carry.multipliers + carry.mu * g, 0.0)
         slow = v > jnp.maximum(0.25 * carry.violation, 0.0)
         mu = jnp.where(slow & (v > 0), jnp.minimum(GROWTH * carry.mu, MU_MAX), carry.mu)
@@ -190,8 +198,6 @@ def solve(
         stop = "converged: feasible and the projected-gradient residual below tol"
     elif not np.all(np.isfinite(np.asarray(carry.x))):
         stop = "diverged: the iterate is not finite"
-    elif bool(carry.done):
-        stop = "stalled: the line-search step fell below tol short of a stationary point"
     else:
         stop = "maxiter"
     return Outcome(
