@@ -36,7 +36,7 @@ def check_writable(path: str | os.PathLike, *, force: bool) -> Path:
     if path.is_dir():
         raise InputError("is a directory; give a file name", path=path)
     if path.exists() and not force:
-        raise InputError("exists; pass --force to replace it", path=path)
+        raise InputError("exists; pass force to replace it", path=path, parameter="force")
     if not path.parent.exists():
         raise InputError(f"directory {path.parent} does not exist", path=path)
     if not path.parent.is_dir():

@@ -475,8 +475,9 @@ def _check_rectangular(rows: list[tuple[int, list[str]]], path: Path) -> None:
         if len(cells) != width:
             raise InputError(
                 f"line {n}: {len(cells)} column(s), but line {first} has {width} "
-                "(lines above the data to skip? --skip-rows)",
+                "(lines above the data to skip? skip_rows)",
                 path=path,
+                parameter="skip_rows",
             )
 
 

@@ -50,7 +50,8 @@ def check_finite(trajectory: Trajectory, joint, *, where: str) -> None:
         params = ", ".join(f"{n}={v:g}" for n, v in joint_parameters(joint).items())
         raise SimulationError(
             f"{where}: simulation diverged at t = {float(trajectory.time[k]):.6g} s "
-            f"(sample {k}) with {params}; try more --substeps"
+            f"(sample {k}) with {params}; try more substeps",
+            parameter="substeps",
         )
 
 

@@ -115,9 +115,10 @@ def window(trial: TrialData, start: float | None, end: float | None) -> TrialDat
     first, last = max(first, 0), min(last, n)
     if last - first < 50:
         raise InputError(
-            f"trial {trial.name!r}: --window {start if start is not None else ''}:"
+            f"trial {trial.name!r}: window {start if start is not None else ''}:"
             f"{end if end is not None else ''} keeps {max(last - first, 0)} of its {n} samples "
-            f"({n * trial.sample_period:g} s); a fit needs at least 50"
+            f"({n * trial.sample_period:g} s); a fit needs at least 50",
+            parameter="window",
         )
     cut = lambda x: None if x is None else x[first:last]
     return dataclasses.replace(
@@ -139,12 +140,14 @@ def parse_window(text: str | None) -> tuple[float | None, float | None] | None:
         start = float(head) if head.strip() else None
         end = float(tail) if tail.strip() else None
     except ValueError:
-        raise InputError(f"--window {text!r} is not START:END in seconds (e.g. 0.72:)") from None
+        raise InputError(
+            f"window {text!r} is not START:END in seconds (e.g. 0.72:)", parameter="window"
+        ) from None
     for value in (start, end):
         if value is not None and not (math.isfinite(value) and value >= 0):
-            raise InputError(f"--window {text!r}: times must be finite and >= 0")
+            raise InputError(f"window {text!r}: times must be finite and >= 0", parameter="window")
     if start is not None and end is not None and not start < end:
-        raise InputError(f"--window {text!r}: START must be before END")
+        raise InputError(f"window {text!r}: START must be before END", parameter="window")
     return start, end
 
 

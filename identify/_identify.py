@@ -196,15 +196,27 @@ def identify(
     if not jnp.zeros(()).dtype == jnp.float64:
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
-        raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+        raise InputError(
+            f"bootstrap {bootstrap!r}: give a whole number of refits >= 0", parameter="bootstrap"
+        )
     if bootstrap == 1:
-        raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+        raise InputError(
+            "bootstrap 1: a spread needs at least 2 refits (100s are usual)", parameter="bootstrap"
+        )
     if bootstrap_block is not None and not bootstrap_block > 0:
-        raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
+        raise InputError(
+            f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s",
+            parameter="bootstrap_block",
+        )
     if delay and bootstrap:
-        raise InputError("--bootstrap with --delay: the bootstrap does not resample delays yet")
+        raise InputError(
+            "bootstrap with delay: the bootstrap does not resample delays yet",
+            parameter=("bootstrap", "delay"),
+        )
     if friction not in MODELS + ("auto",):
-        raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
+        raise InputError(
+            f"friction {friction!r} is not one of {MODELS + ('auto',)}", parameter="friction"
+        )
     check_physical(dict(fix or {}), dict(bounds or {}))
     if not trials:
         raise InputError("no trials to fit")

@@ -172,7 +172,7 @@ def parameterise(
             raise InputError(f"unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})")
     for name, (lo, hi) in bounds.items():
         if not lo < hi:
-            raise InputError(f"--bounds {name}={lo}:{hi}: LO must be below HI")
+            raise InputError(f"bounds {name}={lo}:{hi}: LO must be below HI", parameter="bounds")
         if name in fix:
             raise InputError(f"parameter {name!r} is both fixed and bounded")
     fixed = dict(always_fixed or {})
@@ -229,9 +229,11 @@ def parse_bounds(items) -> dict[str, tuple[float, float]]:
                 raise ValueError
             pair = (float(lo), float(hi))
         except ValueError:
-            raise InputError(f"--bounds {item!r} is not NAME=LO:HI with numbers") from None
+            raise InputError(
+                f"bounds {item!r} is not NAME=LO:HI with numbers", parameter="bounds"
+            ) from None
         if name in out:
-            raise InputError(f"--bounds {name} is given twice")
+            raise InputError(f"bounds {name} is given twice", parameter="bounds")
         out[name] = pair
     return out
 
@@ -241,27 +243,32 @@ def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, f
     joint can have: an unknown name, NaN or inf, a negative inertia, damping or friction (or a
     zero where it must be > 0, as the model file's rules), LO >= HI, a bound both fixed."""
     for name, value in fix.items():
-        _known(name, "--fix")
+        _known(name, "fix")
         try:
             _check_value(name, value, None)
         except InputError as e:
-            raise InputError(f"--fix {name}={value:g}: {e}") from None
+            raise InputError(f"fix {name}={value:g}: {e}", parameter="fix") from None
     for name, (lo, hi) in bounds.items():
-        _known(name, "--bounds")
-        option = f"--bounds {name}={lo:g}:{hi:g}"
+        _known(name, "bounds")
+        option = f"bounds {name}={lo:g}:{hi:g}"
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise InputError(f"{option}: LO and HI must be finite")
+            raise InputError(f"{option}: LO and HI must be finite", parameter="bounds")
         if not lo < hi:
-            raise InputError(f"{option}: LO must be below HI")
+            raise InputError(f"{option}: LO must be below HI", parameter="bounds")
         if name in fix:
-            raise InputError(f"{option}: parameter {name!r} is both fixed and bounded")
+            raise InputError(
+                f"{option}: parameter {name!r} is both fixed and bounded", parameter="bounds"
+            )
         if (name in _MODEL_POSITIVE or name in _MODEL_NONNEGATIVE) and lo < 0:
             sign = "> 0" if name in _MODEL_POSITIVE else ">= 0"
-            raise InputError(f"{option}: {name} must be {sign}, so LO must be >= 0")
+            raise InputError(
+                f"{option}: {name} must be {sign}, so LO must be >= 0", parameter="bounds"
+            )
 
 
 def _known(name: str, option: str) -> None:
     if name not in PARAMETER_NAMES:
         raise InputError(
-            f"{option} {name}: unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})"
+            f"{option} {name}: unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})",
+            parameter=option,
         )

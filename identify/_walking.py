@@ -124,7 +124,7 @@ def joint_trials(trial: Trial, joint: str = "knee", *, source: str = "") -> list
         return [trial]
     where = f"{source}: trial {trial.name!r}" if source else f"trial {trial.name!r}"
     if joint not in JOINTS:
-        raise InputError(f"--joint {joint!r} is not one of {JOINTS}")
+        raise InputError(f"joint {joint!r} is not one of {JOINTS}", parameter="joint")
     for name in (f"{joint}.torque", "grf"):
         if name not in trial.channels:
             raise InputError(f"{where}: walking trial has no {name!r} channel")

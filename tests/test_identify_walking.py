@@ -61,7 +61,7 @@ def test_other_trials_pass_through_and_bad_walks_are_input_errors(walk):
     broken = Trial("walk", "walking", "rotary", walk.time, channels)
     with pytest.raises(InputError, match="pelvis_z.position"):
         joint_trials(broken)
-    with pytest.raises(InputError, match="--joint"):
+    with pytest.raises(InputError, match="joint .hip."):
         joint_trials(walk, "hip")
 
 

@@ -348,9 +348,9 @@ def test_mcmc_options_are_checked_before_any_work(tmp_path):
     assert request.samples == tmp_path / "model.posterior.npz"
     assert request.checkpoint == tmp_path / "model.mcmc-checkpoint.npz"
     for bad, match in (
-        ({"steps": "many"}, "--steps"),
+        ({"steps": "many"}, "steps .many."),
         ({"steps": "0"}, "at least 1"),
-        ({"walkers": 7}, "--walkers 7"),
+        ({"walkers": 7}, "walkers 7"),
         ({"resume": True}, "no checkpoint"),
     ):
         with pytest.raises(InputError, match=match):
@@ -359,7 +359,7 @@ def test_mcmc_options_are_checked_before_any_work(tmp_path):
     with pytest.raises(InputError, match="beta"):
         mcmc_request(out, priors=tmp_path / "p.toml")
     request.samples.write_bytes(b"old")
-    with pytest.raises(InputError, match="--force"):
+    with pytest.raises(InputError, match="pass force"):
         mcmc_request(out)
     assert mcmc_request(out, force=True).force
 

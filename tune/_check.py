@@ -21,7 +21,8 @@ def delay_samples(joint: diffsim.Joint, sample_period: float, delay: float = 0.0
     extra = delay / sample_period
     if delay < 0 or abs(extra - round(extra)) > 1e-6:
         raise diffsim.InputError(
-            f"--delay {delay} s is not a whole number of sample periods ({sample_period} s)"
+            f"delay {delay} s is not a whole number of sample periods ({sample_period} s)",
+            parameter="delay",
         )
     return joint.drive.delay + int(round(extra))
 

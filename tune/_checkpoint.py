@@ -58,14 +58,17 @@ def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
     except FileNotFoundError:
-        raise InputError("--resume: no checkpoint to continue", path=path) from None
+        raise InputError(
+            "resume: no checkpoint to continue", path=path, parameter="resume"
+        ) from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
         raise InputError(f"not a readable checkpoint ({e})", path=path) from None
     if str(data.get("fingerprint", "")) != key:
         raise InputError(
             "the checkpoint was written for another tuning problem (model, posterior, task, "
-            "bounds or options differ); drop --resume to start anew",
+            "bounds or options differ); drop resume to start anew",
             path=path,
+            parameter="resume",
         )
     shapes, treedef = jax.tree.flatten(template)
     leaves = []

@@ -182,7 +182,9 @@ def tune(
     delay_samples = joint.drive.delay
     delay = delay_samples * period
     if structure == "admittance" and task.kind != "impedance":
-        raise diffsim.InputError("the admittance controller is tuned for --task impedance only")
+        raise diffsim.InputError(
+            "the admittance controller is tuned for task 'impedance' only", parameter="task"
+        )
     joints, damping = _joints_and_damping(joint, samples, names_of(samples, names), fraction)
     if not damping - margin > 0:
         raise diffsim.InputError(
@@ -395,7 +397,7 @@ def _optimise(x0, problem, options, maxiter, *, checkpoint, every, resume, say):
     key = None if checkpoint is None else fingerprint(x0, problem, options)
     if resume:
         if checkpoint is None:
-            raise diffsim.InputError("--resume needs a checkpoint file")
+            raise diffsim.InputError("resume needs a checkpoint file", parameter="resume")
         template = jax.eval_shape(_start, x0, problem, options)
         x, state, reference = read_checkpoint(checkpoint, template, key)
         say(f"resuming tuning at iteration {int(state.iter_num)} from {checkpoint}")

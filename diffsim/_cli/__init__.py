@@ -26,6 +26,10 @@ CORE = {
 }
 # The order of `--help`: the data flow (DESIGN.md). Registered commands not named here follow.
 ORDER = ("import", "inspect", "export", "simulate", "identify", "report", "passivity", "tune")
+# Library errors name parameters (`InputError(..., parameter="window")`); the CLI shows the flag.
+# A parameter is the flag of the argument whose `dest` has its name (`bootstrap_block` ->
+# `--bootstrap-block`); this table holds only the library names that differ from a dest.
+FLAGS: dict[str, str] = {}
 
 
 def commands() -> dict[str, str]:
@@ -61,8 +65,19 @@ def _parser() -> argparse.ArgumentParser:
             continue  # a subcommand not built yet
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_run=module.run, _flags=flags(p))
     return parser
+
+
+def flags(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """parameter name -> the flag that sets it in this (sub)command: each option's `dest`
+    (its longest spelling), then `FLAGS`."""
+    found = {
+        action.dest: max(action.option_strings, key=len)
+        for action in parser._actions  # argparse keeps no public list of a parser's options
+        if action.option_strings and action.dest != "help"
+    }
+    return found | FLAGS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
-        print(f"diffsim {args.command}: error: {e}", file=sys.stderr)
+        print(f"diffsim {args.command}: error: {e.render(args._flags)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"diffsim {args.command}: interrupted", file=sys.stderr)

@@ -129,7 +129,7 @@ def diagnose(
         warnings.append(
             f"the chain ({steps} steps) is shorter than {MIN_TAUS} autocorrelation times "
             f"(tau = {finite[worst]:.1f} steps for {names[worst]}): its estimates, tau included, "
-            f"are not reliable; run longer (--steps {need}, or --steps auto)"
+            f"are not reliable; run longer (steps={need}, or steps='auto')"
         )
     acceptance = accepted / max(steps, 1)
     if np.mean(acceptance) < 0.1 or np.mean(acceptance) > 0.7:
@@ -215,8 +215,9 @@ def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
     if str(data["fingerprint"]) != _fingerprint(names, walkers):
         raise InputError(
             f"the checkpoint was written for another problem ({data['fingerprint']}), not "
-            f"{_fingerprint(names, walkers)}; drop --resume (or match --walkers) to start anew",
+            f"{_fingerprint(names, walkers)}; drop resume (or match walkers) to start anew",
             path=path,
+            parameter=("resume", "walkers"),
         )
     backend = emcee.backends.Backend()
     steps, nwalkers, ndim = data["chain"].shape
@@ -271,12 +272,12 @@ def run_chain(
     walkers, ndim = initial.shape
     auto = steps == "auto"
     if not auto and (not isinstance(steps, int) or steps < 1):
-        raise InputError(f"--steps {steps!r} must be a positive integer or 'auto'")
+        raise InputError(f"steps {steps!r} must be a positive integer or 'auto'", parameter="steps")
     path = None if checkpoint is None else Path(checkpoint)
     backend = None
     if resume:
         if path is None:
-            raise InputError("--resume needs a checkpoint file")
+            raise InputError("resume needs a checkpoint file", parameter=("resume", "checkpoint"))
         backend = read_checkpoint(path, names, walkers)
         say(f"resuming {backend.iteration} steps from {path}")
     sampler = emcee.EnsembleSampler(
@@ -321,7 +322,7 @@ def run_chain(
                 write_checkpoint(path, sampler.backend, names, seed)
                 say(
                     f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with --resume"
+                    "continue with resume"
                 )
             raise
     if path is not None:
@@ -329,7 +330,7 @@ def run_chain(
     chain = sampler.get_chain()
     tau, burn, thin, ess, warnings = diagnose(chain, sampler.backend.accepted, names)
     if auto and not converged:
-        warnings.append(f"--steps auto stopped at the limit of {max_steps} steps before 50 tau")
+        warnings.append(f"steps='auto' stopped at the limit of {max_steps} steps before 50 tau")
     if not auto:
         converged = not any("autocorrelation times" in w for w in warnings)
     return Chain(

@@ -277,7 +277,10 @@ def prepare(
     dims = theta.size
     walkers = walkers or 2 * max(16, dims + 1)
     if walkers < 2 * dims or walkers % 2:
-        raise InputError(f"--walkers {walkers} must be even and at least 2 x {dims} dimensions")
+        raise InputError(
+            f"walkers {walkers} must be even and at least 2 x {dims} dimensions",
+            parameter="walkers",
+        )
     log_prob = _mcmc.sharded_log_prob(posterior, walkers // 2)  # walkers over the devices
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
@@ -434,11 +437,15 @@ def mcmc_request(
         try:
             steps = int(text)
         except ValueError:
-            raise InputError(f"--steps {steps!r} is not a whole number or 'auto'") from None
+            raise InputError(
+                f"steps {steps!r} is not a whole number or 'auto'", parameter="steps"
+            ) from None
         if steps < 1:
-            raise InputError(f"--steps {steps} must be at least 1")
+            raise InputError(f"steps {steps} must be at least 1", parameter="steps")
     if walkers is not None and (walkers < 2 or walkers % 2):
-        raise InputError(f"--walkers {walkers} must be an even number of at least 2")
+        raise InputError(
+            f"walkers {walkers} must be an even number of at least 2", parameter="walkers"
+        )
     request = McmcRequest(
         Path(output),
         walkers,
@@ -451,7 +458,9 @@ def mcmc_request(
     if request.priors is not None:
         _priors.read_priors(request.priors)  # a bad file fails now, not after the fit
     if request.resume and not request.checkpoint.exists():
-        raise InputError("--resume: no checkpoint to continue", path=request.checkpoint)
+        raise InputError(
+            "resume: no checkpoint to continue", path=request.checkpoint, parameter="resume"
+        )
     check_writable(request.samples, force=force)
     return request
 
