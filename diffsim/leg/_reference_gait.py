@@ -1,7 +1,7 @@
 """The reference stride: knee and ankle angles and moments, hip angle, vertical GRF and pelvis
 motion over one stride (heel strike to heel strike) at 1 kHz, SI units.
 
-Shipped as `recordings/reference_gait.csv`, derived by `tools/make_reference_gait.py` from
+Shipped as `recordings/reference_gait.csv`, derived by `recordings/make_reference_gait.py` from
 the OpenSim Gait2354 example subject01_walk1 (opensim-org/opensim-models); see that script
 for the method. Conventions: hip = thigh angle from the vertical, flexion positive; knee
 flexion positive; ankle dorsiflexion positive [rad]; moments positive in the positive
