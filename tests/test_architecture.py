@@ -4,6 +4,7 @@ dependency pyproject.toml declares is imported by the code it is declared for.""
 
 import ast
 import re
+import subprocess
 import sys
 import tomllib
 from pathlib import Path
@@ -207,3 +208,21 @@ def test_every_optional_dependency_is_imported_by_tests_or_benchmarks():
 def test_the_dependency_check_can_fail():
     imported = {"numpy", "mujoco", "jax.numpy"}
     assert _unused(["numpy>=2", "jax", "mujoco-mjx>=3", "ruff"], imported) == ["mujoco-mjx"]
+
+
+# -- the top level -----------------------------------------------------------------------------
+
+TOP_LEVEL = {"pyproject.toml", "README.md", "diffsim", "identify", "tune", "recordings", "tests"}
+TOP_LEVEL |= {"benchmarks", "docs", ".ci", ".gitignore"}
+
+
+def test_the_top_level_is_the_contract():
+    # The repository's top level is a contract (issue 16): a new folder (tools/, scripts/)
+    # means a file without a home; a script that makes a recording sits in recordings/.
+    tracked = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=False
+    )
+    if tracked.returncode:
+        pytest.skip("not a git checkout")
+    top = {line.split("/")[0] for line in tracked.stdout.splitlines()}
+    assert top <= TOP_LEVEL, f"not in the top-level contract: {sorted(top - TOP_LEVEL)}"
