@@ -17,9 +17,15 @@ from diffsim._cli import main
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("diffsim", "identify", "tune")
 FLAG = re.compile(r"(?<![\w-])--[a-z]")
-# A string that names a flag on purpose: a provenance field written into recordings (a file
-# format, so kept as it is), not a message.
-NAMES_A_COMMAND = {("diffsim/_synthetic.py", "diffsim simulate --replay")}
+# "diffsim import --controller JSON" names a command line to run (or the one that made a
+# file: "diffsim simulate --replay" in a recording's provenance): flags after "diffsim CMD" are
+# that command's, which no parameter of this one maps to.
+COMMAND = re.compile(r"\bdiffsim [a-z]+\b")
+
+
+def _names_a_flag(text: str) -> bool:
+    command = COMMAND.search(text)
+    return bool(FLAG.search(text if command is None else text[: command.start()]))
 
 
 def _is_cli(path: Path) -> bool:
@@ -44,7 +50,7 @@ def _docstrings(tree: ast.Module) -> set[int]:
     }
 
 
-def _flag_strings(path: Path, rel: str) -> list[tuple[int, str]]:
+def _flag_strings(path: Path) -> list[tuple[int, str]]:
     """(line, text) of each string literal (f-string parts included, docstrings not) that
     names a command-line flag."""
     tree = ast.parse(path.read_text(), filename=str(path))
@@ -55,8 +61,7 @@ def _flag_strings(path: Path, rel: str) -> list[tuple[int, str]]:
         if isinstance(node, ast.Constant)
         and isinstance(node.value, str)
         and id(node) not in skip
-        and FLAG.search(node.value)
-        and (rel, node.value) not in NAMES_A_COMMAND
+        and _names_a_flag(node.value)
     ]
 
 
@@ -68,7 +73,7 @@ def test_no_library_string_names_a_command_line_flag():
         for package in PACKAGES
         for path in sorted((ROOT / package).rglob("*.py"))
         if not _is_cli(path)
-        for line, text in _flag_strings(path, path.relative_to(ROOT).as_posix())
+        for line, text in _flag_strings(path)
     ]
     assert not found, "library strings naming flags:\n" + "\n".join(found)
 
@@ -76,8 +81,11 @@ def test_no_library_string_names_a_command_line_flag():
 def test_the_check_sees_a_flag_in_an_f_string(tmp_path):
     # The test above must be able to fail: an f-string part and a plain string are both seen.
     probe = tmp_path / "probe.py"
-    probe.write_text('"""doc --fine"""\nx = f"{1} try --substeps"\ny = "--force"\n')
-    assert sorted(line for line, _ in _flag_strings(probe, "probe.py")) == [2, 3]
+    probe.write_text(
+        '"""doc --fine"""\nx = f"{1} try --substeps"\ny = "--force"\n'
+        'z = "re-import it (diffsim import --controller JSON)"\nw = "--x; diffsim tune --y"\n'
+    )
+    assert sorted(line for line, _ in _flag_strings(probe)) == [2, 3, 5]
 
 
 def test_render_writes_the_flag_where_the_message_names_the_parameter():
