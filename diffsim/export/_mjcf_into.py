@@ -77,7 +77,8 @@ def _inertia_range(model: mujoco.MjModel, joint_id: int, dof: int) -> tuple[floa
     downstream = [
         j
         for j in range(model.njnt)
-        if model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        if int(model.jnt_type[j])
+        in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
         and j != joint_id
         and _descends(model, model.jnt_bodyid[j], body)
     ]
