@@ -92,7 +92,7 @@ def _report(what, mujoco_error, diffsim_error, unit):
           f"diffsim replay {diffsim_error:.4g} {unit}")  # fmt: skip
 
 
-def _diffsim_run(model, inputs):
+def _diffsim(model, inputs):
     return np.asarray(jax.jit(diffsim.simulate)(model.joint, model.controller
                       or diffsim.controllers.Playback(), inputs).position)  # fmt: skip
 
@@ -107,7 +107,7 @@ def test_free_swing_mujoco_reproduces_recording_as_diffsim_does(tmp_path, capsys
         initial_position=start["initial_position"], initial_velocity=start["initial_velocity"]
     )
     mujoco_q = replay.open_loop(xml, np.zeros(len(measured)), **state)
-    diffsim_q = _diffsim_run(model, diffsim.trial_inputs(1e-3, length=len(measured), **state))
+    diffsim_q = _diffsim(model, diffsim.trial_inputs(1e-3, length=len(measured), **state))
     mujoco_error, diffsim_error = replay.rmse(mujoco_q, measured), replay.rmse(diffsim_q, measured)
     _report("free swing (4.28 s)", mujoco_error, diffsim_error, "rad")
     # With its friction constraint stiffened (2 steps), MuJoCo runs the identified model: it
@@ -127,7 +127,7 @@ def test_chirp_mujoco_reproduces_recording_as_diffsim_does(tmp_path, capsys):
     # From the true rest state (the recording's first two noisy samples would give diffsim a
     # wrong initial velocity), as MuJoCo starts.
     inputs = diffsim.trial_inputs(trial.sample_period, torque=torque)
-    diffsim_q = _diffsim_run(model, inputs)
+    diffsim_q = _diffsim(model, inputs)
     mujoco_error, diffsim_error = replay.rmse(mujoco_q, measured), replay.rmse(diffsim_q, measured)
     _report("chirp (3 s)", mujoco_error, diffsim_error, "rad")
     assert np.ptp(measured) > 0.3  # it moved (through gravity, friction and the gear)
@@ -151,7 +151,43 @@ def test_emps_closed_loop_mujoco_reproduces_recording_as_diffsim_does(tmp_path, 
         xml, reference, sample_period=trial.sample_period, **gains, **state
     )
     inputs = diffsim.trial_inputs(trial.sample_period, reference=reference, **state)
-    diffsim_q = _diffsim_run(model, inputs)
+    diffsim_q = _diffsim(model, inputs)
     mujoco_error, diffsim_error = replay.rmse(mujoco_q, measured), replay.rmse(diffsim_q, measured)
     _report("EMPS closed loop (24.8 s)", mujoco_error, diffsim_error, "m")
     assert diffsim_error < 3e-6 and mujoco_error < 2 * diffsim_error  # of a 0.25 m stroke
+
+
+def test_drive_limit_and_delay_act_in_mujoco_as_in_diffsim(tmp_path, capsys):
+    """A torque chirp twice the drive's limit, through a 3-sample delay: MuJoCo's ctrlrange
+    (limit / gear) and actuator delay (3 ticks, its history buffer) against diffsim's loop."""
+    document = json.loads(json.dumps(CHIRP))
+    document["parameters"]["torque_limit"] = {"value": 0.3}
+    document["parameters"]["delay"] = {"value": 3}
+    xml, model, _ = _export(document, tmp_path, capsys)
+    inputs = diffsim.torque_chirp(duration=2.0, rate=1000.0, f0=0.5, f1=6.0, amplitude=0.6)
+    torque = np.asarray(inputs.torque)
+    mujoco_q = replay.open_loop(xml, torque, initial_position=0.0, initial_velocity=0.0)
+    diffsim_q = _diffsim(model, inputs)
+    undelayed = json.loads(json.dumps(document))
+    del undelayed["parameters"]["delay"]
+    xml_undelayed, _, _ = _export(undelayed, tmp_path, capsys, name="undelayed")
+    late = replay.rmse(replay.open_loop(xml_undelayed, torque, initial_position=0.0,
+                                        initial_velocity=0.0), diffsim_q)  # fmt: skip
+    error = replay.rmse(mujoco_q, diffsim_q)
+    print(f"\ndrive: MuJoCo vs diffsim {error:.3g} rad (without the delay {late:.3g} rad)")
+    assert np.ptp(diffsim_q) > 0.2 and error < 3e-5 and late > 30 * error
+
+
+def test_frictionloss_creeps_where_coulomb_holds(tmp_path, capsys):
+    """MuJoCo's dry friction is a soft constraint: under a load at 90 % of it, the exported
+    joint creeps (its time constant 2 steps keeps that to ~6e-5 rad in 1 s; MuJoCo's default
+    0.02 s lets it move 100 times as far); diffsim's exact Coulomb friction holds it still."""
+    document = {"version": 1, "joint": "rotary", "friction": "coulomb",
+                "parameters": {"inertia": {"value": 0.05}, "coulomb": {"value": 0.3}}}  # fmt: skip
+    xml, model, _ = _export(document, tmp_path, capsys)
+    load = np.full(1000, 0.9 * 0.3)
+    held = _diffsim(model, diffsim.trial_inputs(1e-3, torque=load))
+    crept = replay.open_loop(xml, load, initial_position=0.0, initial_velocity=0.0)
+    print(f"\ncreep in 1 s at 90 % of Coulomb: MuJoCo {crept[-1]:.3g} rad, diffsim {held[-1]:.3g}")
+    assert np.all(held == 0.0)
+    assert 0 < crept[-1] < 1e-4
