@@ -235,3 +235,19 @@ def test_help_explains_both_inputs(capsys):
         main(["export", "--help"])
     out = capsys.readouterr().out
     assert "REC.mcap" in out and "MODEL.json" in out and "--into ROBOT.xml --joint NAME" in out
+
+
+def test_ranges_from_the_posterior_summary_without_samples(files, capsys):
+    document = json.loads(json.dumps(MODEL))
+    document["parameters"]["damping"]["posterior"] = {"mean": 0.31, "std": 0.02, "q05": 0.28,
+                                                      "q50": 0.31, "q95": 0.35}  # fmt: skip
+    (files / "model.json").write_text(json.dumps(document))
+    code, _, err = _run(f"export {files}/model.json --ranges 0.9 -o {files}/r.json", capsys)
+    damping = json.loads((files / "r.json").read_text())["parameters"]["damping"]
+    assert code == 0 and (damping["low"], damping["high"]) == (0.28, 0.35)  # as MODEL.json says
+    code, _, err = _run(f"export {files}/model.json --ranges 0.5 -o {files}/r5.json", capsys)
+    damping = json.loads((files / "r5.json").read_text())["parameters"]["damping"]
+    assert "damping: no posterior samples for a 0.5 range" in err  # an approximation: said
+    assert damping["low"] == pytest.approx(0.31 - 0.6744897501960817 * 0.02, rel=1e-12)
+    code, _, err = _run(f"export {files}/model.json --ranges 1.5 -o {files}/r6.json", capsys)
+    assert code == 2 and "--ranges 1.5 must be a probability" in err

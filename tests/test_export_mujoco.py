@@ -191,3 +191,23 @@ def test_frictionloss_creeps_where_coulomb_holds(tmp_path, capsys):
     print(f"\ncreep in 1 s at 90 % of Coulomb: MuJoCo {crept[-1]:.3g} rad, diffsim {held[-1]:.3g}")
     assert np.all(held == 0.0)
     assert 0 < crept[-1] < 1e-4
+
+
+def test_hard_stops_hold_mujoco_where_they_hold_diffsim(tmp_path, capsys):
+    """A chirp that drives the joint into its stops: MuJoCo's limit constraint (solref = the
+    stops' stiffness and damping per unit inertia) stops it as deep as diffsim's spring."""
+    parameters = dict(inertia=0.05, damping=0.1, coulomb=0.05, lower_limit=-0.2, upper_limit=0.2,
+                      stop_stiffness=500.0, stop_damping=1.0)  # fmt: skip
+    document = {"version": 1, "joint": "rotary", "friction": "coulomb",
+                "parameters": {n: {"value": v} for n, v in parameters.items()}}  # fmt: skip
+    xml, model, err = _export(document, tmp_path, capsys)
+    assert "hard stops [-0.2, 0.2]" in err  # approximate: said
+    inputs = diffsim.torque_chirp(duration=3.0, rate=1000.0, f0=0.3, f1=3.0, amplitude=2.0)
+    diffsim_q = _diffsim(model, inputs)
+    mujoco_q = replay.open_loop(xml, np.asarray(inputs.torque), initial_position=0.0,
+                                initial_velocity=0.0)  # fmt: skip
+    deepest = np.abs(diffsim_q).max()
+    print(f"\nstops: deepest diffsim {deepest:.4g} rad, MuJoCo {np.abs(mujoco_q).max():.4g} rad; "
+          f"RMSE between {replay.rmse(mujoco_q, diffsim_q):.3g} rad")  # fmt: skip
+    assert deepest > 0.22  # it hit the stops (at 0.2 rad)
+    assert np.abs(mujoco_q).max() == pytest.approx(deepest, rel=0.02)

@@ -158,6 +158,15 @@ def into_mjcf(
     stiffen_friction(joint, spec.option.timestep)
     notes += _set_actuator(spec, actuators, joint_name, model, terms, sample_rate)
     notes += _not_exported(model, terms, joint_name)
+    lines = [
+        f"diffsim export set joint {joint_name!r} to an identified model: armature = the "
+        f"identified inertia {terms.inertia:.6g} {unit} minus the robot's own {own:.6g} at "
+        "qpos0; damping, frictionloss (solref_friction 2 steps) and its actuator's gear and "
+        "limit. Nothing else was changed.",
+        *(f"NOT EXACT: {line}" for line in notes),
+    ]
+    text = "\n".join(line.replace("--", "- -") for line in lines)
+    spec.comment = f"{spec.comment}\n{text}\n" if spec.comment else f"\n{text}\n"
     spec.compile()
     return Exported(spec.to_xml(), tuple(notes))
 
