@@ -58,10 +58,21 @@ def run(args: argparse.Namespace) -> int:
     from .._files import check_writable
 
     check_writable(args.output, force=args.force)
-    if args.input.endswith(".json"):
+    if _is_model(args.input):
         return _model(args)
     _refuse(args, ("into", "joint", "urdf", "ranges", "rate"), "a model (MODEL.json)")
     return _recording(args)
+
+
+def _is_model(path: str) -> bool:
+    """MODEL.json by its name, or by its first character (a JSON object; MCAP is binary)."""
+    if path.endswith(".json"):
+        return True
+    try:
+        with open(path, "rb") as f:
+            return f.read(64).lstrip()[:1] == b"{"
+    except OSError:
+        return False  # the recording reader says what is wrong with the path
 
 
 def _refuse(args, names, what) -> None:

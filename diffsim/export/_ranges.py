@@ -159,7 +159,7 @@ def _mujoco(name: str, low: float, high: float, model: Model) -> dict | None:
     if name == "gravity_angle":
         return {"attribute": "link inertial pos", "field": "body_ipos",
                 "note": "pos = l (sin a, 0, -cos a) at the angle a; l as exported"}  # fmt: skip
-    if name not in reflected:
+    if name not in reflected or (name == "gravity" and math.isnan(length)):
         return None  # Stribeck, LuGre, cogging, delay, stop stiffness: no one MuJoCo number
     attribute, field, to = reflected[name]
     a, b = to(low), to(high)
