@@ -51,6 +51,7 @@ _EXPORTS = {
     "simulate_batch": "._batch",
     "batch_mesh": "._batch",
     "controllers": ".controllers",
+    "export": ".export",
     "friction": ".friction",
 }
 
