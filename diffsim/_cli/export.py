@@ -90,7 +90,7 @@ def _model(args) -> int:
     from .. import export
     from .._errors import InputError
     from .._files import atomic_open, write_json
-    from .._model import load_model
+    from ..documents.model import load_model
 
     _refuse(args, ("trial",), "a recording (REC.mcap)")
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0):
@@ -106,9 +106,9 @@ def _model(args) -> int:
         _refuse(args, ("into", "urdf"), "MJCF or URDF, not --ranges")
         if not 0 < args.ranges < 1:
             raise InputError(f"--ranges {args.ranges} must be a probability in (0, 1), e.g. 0.9")
-        samples = export.posterior_samples(args.input, model.document)
+        samples, missing = export.posterior_samples(args.input, model.document)
         document, warnings = export.randomization_ranges(model, args.ranges, samples=samples)
-        _warn(warnings)
+        _warn(missing + warnings)
         write_json(args.output, document, force=args.force)
         print(f"wrote {args.output}: central {100 * args.ranges:g} % of {len(document['parameters'])}"
               f" parameters ({'posterior samples' if samples else 'no posterior samples'})")  # fmt: skip

@@ -19,7 +19,7 @@ import math
 import mujoco
 import numpy as np
 
-from .._model import Model
+from ..documents.model import Model
 from ._terms import GRAVITY, Exported, JointTerms, friction_losses, joint_terms, scale_note
 
 # The link body's share of the identified inertia (the rest is armature), and of that the

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from .._errors import InputError
-from .._model import Model
+from ..documents.model import Model
 from ._mjcf import DEFAULT_RATE, add_drive, stiffen_friction
 from ._terms import Exported, friction_losses, joint_terms, scale_note
 

@@ -1,7 +1,7 @@
 """Domain-randomization ranges from an identified model: the central `mass` of each parameter.
 
 From the posterior samples (`identify --mcmc` writes MODEL.posterior.npz beside MODEL.json,
-named in its "mcmc" key) when there are any; else from the posterior summary in MODEL.json
+named in its "mcmc" key; read by `diffsim.documents.posterior`) when there are any; else from the posterior summary in MODEL.json
 (its q05 and q95, the central 90 %); else from the least-squares fit, as the normal
 approximation value +- z std (the `std` MODEL.json gives, the robust one where it has one).
 Each parameter is given in SI units and as the MuJoCo attribute of the standalone MJCF export
@@ -19,37 +19,33 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import norm
 
-from .._errors import InputError
-from .._model import _NONNEGATIVE, _POSITIVE, Model
 from .._units import parameter_unit
+from ..documents.model import _NONNEGATIVE, _POSITIVE, Model
+from ..documents.posterior import load_posterior
 from ._mjcf import BODY_SHARE, pendulum
 from ._terms import GRAVITY, joint_terms
 
 VERSION = 1
-_NOISE_PREFIX = "noise_std."  # identify's per-channel noise scales: not joint parameters
 
 
-def posterior_samples(model_path: str | Path, document: Mapping) -> dict[str, np.ndarray] | None:
-    """name -> samples [n] from the `.npz` MODEL.json names in "mcmc"; None when it names none.
+def posterior_samples(
+    model_path: str | Path, document: Mapping
+) -> tuple[dict[str, np.ndarray] | None, tuple[str, ...]]:
+    """name -> samples [n] of the joint parameters in the `.npz` MODEL.json names in "mcmc"
+    (noise scales dropped), and a warning when it names one that is not there.
 
     Raises:
-        InputError: the file is named but missing or unreadable.
+        InputError: the file is there but unreadable or not physical (`load_posterior`).
     """
     name = (document.get("mcmc") or {}).get("samples_file")
     if not name:
-        return None
+        return None, ()
     path = Path(model_path).with_name(Path(name).name)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            samples, names = np.asarray(data["samples"], float), [str(n) for n in data["names"]]
-    except FileNotFoundError:
-        raise InputError(f"the posterior samples {name!r} named in 'mcmc' are missing",
-                         path=path) from None  # fmt: skip
-    except (OSError, ValueError, KeyError) as e:
-        raise InputError(f"not a readable samples file ({e})", path=path) from None
-    if samples.ndim != 2 or samples.shape[1] != len(names):
-        raise InputError(f"'samples' {samples.shape} do not match {len(names)} names", path=path)
-    return {n: samples[:, j] for j, n in enumerate(names) if not n.startswith(_NOISE_PREFIX)}
+    if not path.exists():
+        return None, (f"{path}: the posterior samples MODEL.json names are missing; ranges "
+                      "from its posterior summary instead",)  # fmt: skip
+    samples, names = load_posterior(path)
+    return {n: samples[:, j] for j, n in enumerate(names)}, ()
 
 
 def randomization_ranges(

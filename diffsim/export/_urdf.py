@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from .._errors import InputError
-from .._model import Model
+from ..documents.model import Model
 from ._mjcf import HINGE_AXIS, SLIDE_AXIS
 from ._terms import GRAVITY, Exported, JointTerms, friction_losses, joint_terms, scale_note
 
