@@ -211,3 +211,25 @@ def test_hard_stops_hold_mujoco_where_they_hold_diffsim(tmp_path, capsys):
           f"RMSE between {replay.rmse(mujoco_q, diffsim_q):.3g} rad")  # fmt: skip
     assert deepest > 0.22  # it hit the stops (at 0.2 rad)
     assert np.abs(mujoco_q).max() == pytest.approx(deepest, rel=0.02)
+
+
+@pytest.mark.slow
+def test_free_swing_fitted_here_then_exported(tmp_path, capsys):
+    """The free-swing check from a fresh fit (the CLI, from the shipped recording), not from
+    the values written above."""
+    model_path = tmp_path / "swing.json"
+    _cli(f"identify {ROOT}/recordings/free_swing.mcap --window 0.72: --friction coulomb "
+         f"-o {model_path}", capsys)  # fmt: skip
+    _cli(f"export {model_path} -o {tmp_path}/swing.xml", capsys)
+    model = diffsim.load_model(model_path)
+    start = model.document["trials"][0]
+    state = {k: start[k] for k in ("initial_position", "initial_velocity")}
+    measured = np.asarray(diffsim.read_recording(ROOT / "recordings" / "free_swing.mcap")
+                          .trials[0]["position"])[SWING_WINDOW:]  # fmt: skip
+    mujoco_q = replay.open_loop(
+        (tmp_path / "swing.xml").read_text(), np.zeros(len(measured)), **state
+    )
+    diffsim_q = _diffsim(model, diffsim.trial_inputs(1e-3, length=len(measured), **state))
+    _report("free swing, fitted here", replay.rmse(mujoco_q, measured),
+            replay.rmse(diffsim_q, measured), "rad")  # fmt: skip
+    assert replay.rmse(mujoco_q, diffsim_q) < 2e-4
