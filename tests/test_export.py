@@ -125,10 +125,17 @@ def test_shoulder_inertia_depends_on_the_elbow_and_says_so(files, capsys):
 @pytest.mark.parametrize(
     "robot, joint, expected",
     [("robot.xml", "knee", "no hinge or slide joint 'knee'; its hinge and slide joints are: "
-      "shoulder, elbow"), ("broken.xml", "elbow", "MuJoCo cannot load it")],
+      "shoulder, elbow"), ("broken.xml", "elbow", "MuJoCo cannot load it"),
+     ("slider.xml", "rail", "joint 'rail' is prismatic but the model is a rotary joint"),
+     ("absent.xml", "elbow", "no such file")],
 )  # fmt: skip
 def test_bad_robot_or_joint_is_one_line_exit_2(files, capsys, robot, joint, expected):
     (files / "broken.xml").write_text("<mujoco><worldbody><body><joint type='ball'")
+    (files / "slider.xml").write_text(
+        TWO_LINK.replace('"elbow" type="hinge"', '"rail" type="slide"').replace(
+            'joint="elbow"', 'joint="rail"'
+        )
+    )
     out = files / "out.xml"
     code, _, err = _run(
         f"export {files}/model.json --into {files}/{robot} --joint {joint} -o {out}", capsys
