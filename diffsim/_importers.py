@@ -11,11 +11,9 @@ the row (the 1-based line of the file) or sample.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import pickle
-import re
 import signal
 import subprocess
 import sys
@@ -28,11 +26,13 @@ import numpy as np
 
 from ._errors import InputError
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial
-from ._units import MAX_SAMPLE_RATE, ROLES, UNITS, role_unit, to_si
+from ._units import MAX_SAMPLE_RATE, role_unit, to_si
+from .importers.clock import GAP_FACTOR, GapWarning, JitterWarning, checked_time, warn_of_clock  # noqa: F401
+from .importers.ros2 import Ros2Source, is_bag
+from .importers.sources import ChannelSpec, parse_channel, parse_source  # noqa: F401
 
 _MAT_SUFFIXES = (".mat",)
 _DELIMITERS = (",", "\t", ";")  # else runs of whitespace
-_SPEC = re.compile(r"^(?P<role>[^=]+)=(?P<source>[^*:]+)(\*(?P<scale>[^:]+))?(:(?P<unit>.+))?$")
 # Degree steps of common incremental encoders (360 / counts per revolution): angles in degrees
 # that are logged as rad show these quanta.
 _DEGREE_STEPS = tuple(360.0 / n for n in (500, 1000, 1024, 2000, 2048, 4000, 4096, 8192, 10000))
@@ -40,50 +40,6 @@ _DEGREE_STEPS = tuple(360.0 / n for n in (500, 1000, 1024, 2000, 2048, 4000, 409
 
 class DegreesWarning(UserWarning):
     """An angle given as rad looks like degrees."""
-
-
-class GapWarning(UserWarning):
-    """The time channel has a gap: a spacing above `GAP_FACTOR` x its median."""
-
-
-GAP_FACTOR = 1.5  # as `diffsim inspect` counts gaps: a dropped sample at least
-
-
-@dataclasses.dataclass(frozen=True)
-class ChannelSpec:
-    """One parsed `ROLE=SOURCE[*SCALE][:UNIT]`; `unit` None means the values are SI already."""
-
-    text: str
-    role: str
-    source: str
-    scale: str | None
-    unit: str | None
-
-
-def parse_channel(text: str, *, joint: str = "rotary") -> ChannelSpec:
-    """Parse and check one channel spec; `InputError` naming what is wrong."""
-    m = _SPEC.match(text.strip())
-    if m is None:
-        raise InputError(f"channel spec {text!r} is not ROLE=SOURCE[*SCALE][:UNIT]")
-    role, source = m["role"].strip(), m["source"].strip()
-    scale = None if m["scale"] is None else m["scale"].strip()
-    unit = None if m["unit"] is None else m["unit"].strip()
-    if role not in ROLES:
-        raise InputError(
-            f"channel spec {text!r}: unknown role {role!r} (known: {', '.join(ROLES)})"
-        )
-    if unit is not None:
-        if unit not in UNITS:
-            raise InputError(
-                f"channel spec {text!r}: unknown unit {unit!r} (known: {', '.join(UNITS)})"
-            )
-        expected = role_unit(role, joint)
-        if to_si(unit)[0] != expected:
-            raise InputError(
-                f"channel spec {text!r}: {unit} is not a unit of {role} for a {joint} joint "
-                f"(SI: {expected})"
-            )
-    return ChannelSpec(text, role, source, scale, unit)
 
 
 def import_log(
@@ -96,32 +52,40 @@ def import_log(
     skip_rows: int = 0,
     name: str | None = None,
     controller: Mapping[str, Any] | None = None,
+    gravity: bool | None = None,
 ) -> Recording:
-    """Read a CSV, TXT or MAT log into a one-trial `Recording` in SI units.
+    """Read a CSV, TXT, MAT log or ROS 2 bag into a one-trial `Recording` in SI units.
 
     Args:
         src: the log. `.mat` is read with `scipy.io.loadmat`; anything else as delimited text
             (comma, tab, semicolon or whitespace, detected), with or without a header row;
-            blank lines and lines starting with "#" are skipped.
+            blank lines and lines starting with "#" are skipped. `.mcap`: a ROS 2 bag
+            (`diffsim.importers.ros2`: SOURCE is TOPIC.FIELD[KEY], time from header.stamp).
         kind: the trial kind (`diffsim._recording.KINDS`).
-        channels: channel specs `ROLE=SOURCE[*SCALE][:UNIT]`; one may be `time=...` [s].
+        channels: channel specs `ROLE=SOURCE[*SCALE][:UNIT]` (`diffsim.importers.sources`);
+            one may be `time=...` [s].
         joint: "rotary" (rad, N m) or "prismatic" (m, N).
         rate: sample rate [Hz] for logs without a time channel: t = k / rate.
         skip_rows: lines to drop from the top of a text file, before any header.
         name: the trial name; the file's stem if None.
         controller: what is known of the controller that produced the log (JSON-able), kept
             as the trial's "controller" metadata.
+        gravity: whether gravity acts on the joint, kept as the trial's "gravity" metadata;
+            None: decided by the kind (free swings and walking have it).
 
     Metadata of the trial: "source" (file name), "channels" (the specs), "scales" (role ->
-    SCALE value used), "rate" (if given), "constants" (MAT files: every scalar variable).
+    SCALE value used), "rate" (if given), "constants" (MAT files: every scalar variable),
+    "gravity" (if given); bags: "time" (which clock), "topics", "resampled".
 
     Warns:
         DegreesWarning: a rotary position or reference taken as rad that looks like degrees.
         GapWarning: the time channel has gaps (the first one named).
+        JitterWarning: the time channel's spacing varies (how much is said).
     """
     path = Path(src)
-    specs = _check_arguments(kind, joint, rate, skip_rows, channels)
-    source = _open(path, skip_rows)
+    bag = is_bag(path)
+    specs = _check_arguments(kind, joint, rate, skip_rows, channels, bag=bag)
+    source = Ros2Source(path, specs) if bag else _open(path, skip_rows)
     values = {s.role: source.column(s.source) for s in specs}
     _check_lengths(values, specs, source)
     scales = {s.role: source.scale(s.scale, s.role) for s in specs if s.scale is not None}
@@ -132,9 +96,13 @@ def import_log(
         _check_finite(values[s.role], s, source)
     time_spec = next((s for s in specs if s.role == "time"), None)
     samples = values[specs[0].role].size
-    time = _time(values.pop("time", None), time_spec, rate, source, samples)
-    if time_spec is not None:
-        _warn_if_gaps(time, time_spec, source)
+    clock_spec = time_spec or (specs[0] if bag else None)
+    recorded = source.time() if bag and time_spec is None else values.pop("time", None)
+    values.pop("time", None)
+    time = checked_time(recorded, clock_spec, rate, source, samples)
+    if clock_spec is not None:
+        what = source.describe(clock_spec.source) + (" (its time)" if bag else "")
+        warn_of_clock(time, what, source)
     for s in specs:
         if s.role in ("position", "reference") and joint == "rotary" and s.unit in (None, "rad"):
             _warn_if_degrees(values[s.role], s, path)
@@ -148,11 +116,13 @@ def import_log(
     metadata.update(source.extra_metadata())
     if controller is not None:
         metadata["controller"] = dict(controller)
+    if gravity is not None:
+        metadata["gravity"] = bool(gravity)
     trial_channels = {r: Channel(v, role_unit(r, joint)) for r, v in values.items()}
     return Recording((Trial(name or path.stem, kind, joint, time, trial_channels, metadata),))
 
 
-def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec]:
+def _check_arguments(kind, joint, rate, skip_rows, channels, *, bag=False) -> list[ChannelSpec]:
     if kind not in KINDS:
         raise InputError(f"unknown trial kind {kind!r} (known: {', '.join(KINDS)})")
     if joint not in JOINTS:
@@ -173,16 +143,14 @@ def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec
     has_time = "time" in roles
     if has_time and rate is not None:
         raise InputError("give either a time channel or a rate, not both")
-    if not has_time and rate is None:
+    if bag and rate is not None:
+        raise InputError("a ROS 2 bag's time is its messages' stamps: give no rate")
+    if not has_time and rate is None and not bag:
         raise InputError("no time: map a time channel (time=SOURCE) or give a rate in Hz")
     return specs
 
 
 def _open(path: Path, skip_rows: int):
-    if path.is_dir():
-        raise InputError("is a directory, not a log file", path=path)
-    if not path.is_file():
-        raise InputError("no such file", path=path)
     if path.suffix.lower() in _MAT_SUFFIXES:
         return _MatSource(path)
     return _TextSource(path, skip_rows)
@@ -209,38 +177,6 @@ def _check_finite(values: np.ndarray, spec: ChannelSpec, source) -> None:
             f"{source.describe(spec.source)}, {source.locate(k)}: {spec.text} gives "
             f"{values[k]} (overflow)",
             path=source.path,
-        )
-
-
-def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: int) -> np.ndarray:
-    """Sample times [s]: the time channel, checked to strictly increase, or k / rate."""
-    if time is None:
-        return np.arange(samples) / rate
-    steps = np.diff(time)
-    bad = np.flatnonzero(~(steps > 0))
-    if bad.size:
-        k = int(bad[0]) + 1
-        raise InputError(
-            f"{source.describe(spec.source)}, {source.locate(k)}: time {float(time[k])!r} s does not "
-            f"strictly increase (previous sample: {float(time[k - 1])!r} s)",
-            path=source.path,
-        )
-    return time
-
-
-def _warn_if_gaps(time: np.ndarray, spec: ChannelSpec, source) -> None:
-    spacing = np.diff(time)
-    median = float(np.median(spacing))
-    gaps = np.flatnonzero(spacing > GAP_FACTOR * median)
-    if gaps.size:
-        k = int(gaps[0])
-        warnings.warn(
-            f"{source.path}: {source.describe(spec.source)}: a gap of {spacing[k]:.6g} s "
-            f"({spacing[k] / median:.3g} x the median spacing {median:.6g} s) between "
-            f"{source.locate(k)} (t = {time[k]:.6g} s) and {source.locate(k + 1)}; "
-            f"{gaps.size} gap(s) in all (diffsim inspect lists them)",
-            GapWarning,
-            stacklevel=3,
         )
 
 
@@ -377,16 +313,30 @@ class _MatSource:
         return f"sample {k}"
 
     def column(self, source: str) -> np.ndarray:
-        """The variable as float64 [samples]; `InputError` if absent, not a vector, not finite."""
-        if source not in self.variables:
+        """The variable (a vector; a struct's field `log.q`; a column `data[1]` of a 2-D
+        variable) as float64 [samples]; `InputError` if absent, not numeric, not finite."""
+        where = parse_source(source)
+        if where.name not in self.variables:
             raise InputError(
-                f"no variable {source!r} (variables: {', '.join(sorted(self.variables))})",
+                f"no variable {where.name!r} (variables: {', '.join(sorted(self.variables))})",
                 path=self.path,
             )
-        value = np.asarray(self.variables[source])
-        if value.dtype.kind not in "biuf" or value.squeeze().ndim != 1:
+        value = self.variables[where.name]
+        for depth, field in enumerate(where.fields):
+            value = _mat_field(value, field, ".".join((where.name, *where.fields[:depth])), self)
+        value = np.asarray(value)
+        base = source if where.key is None else source[: source.rindex("[")]
+        if value.dtype.kind not in "biuf":
             raise InputError(
-                f"variable {source!r} is {value.dtype} of shape {value.shape}, not a numeric vector",
+                f"variable {base!r} is {value.dtype}, not a numeric vector", path=self.path
+            )
+        if where.key is not None:
+            value = _mat_column(value, where, base, self)
+        if value.squeeze().ndim > 1:
+            columns = f"{base}[0] .. {base}[{value.shape[1] - 1}]"
+            raise InputError(
+                f"variable {base!r} has shape {value.shape}, not a numeric vector: pick a "
+                f"column, {columns}",
                 path=self.path,
             )
         out = value.astype(np.float64).reshape(-1)
@@ -459,6 +409,38 @@ def _load_mat(path: Path) -> dict[str, Any]:
         lines = child.stderr.decode(errors="replace").strip().splitlines() or ["no reason"]
         raise InputError(f"not a MAT file scipy can read: {lines[-1]}", path=path)
     return pickle.loads(child.stdout)  # our own child's pickle of scipy's arrays
+
+
+def _mat_field(value, field: str, parent: str, source: _MatSource):
+    """Field `field` of the MAT struct `value` (scipy's 1 x 1 structured array)."""
+    value = np.asarray(value)
+    names = value.dtype.names or ()
+    if field not in names:
+        have = f"fields: {', '.join(names)}" if names else f"a {value.dtype} array, not a struct"
+        raise InputError(f"{parent!r} has no field {field!r} ({have})", path=source.path)
+    inner = value[field].reshape(-1)
+    return inner[0] if inner.dtype == object and inner.size == 1 else value[field]
+
+
+def _mat_column(value: np.ndarray, where, base: str, source: _MatSource) -> np.ndarray:
+    """Column `where.key` (0-based) of a samples x columns variable."""
+    if where.index is None:
+        raise InputError(
+            f"{where.text!r}: [{where.key}] is not a column index (0-based number)",
+            path=source.path,
+        )
+    if value.ndim != 2:
+        raise InputError(
+            f"{where.text!r}: {base!r} has shape {value.shape}, not samples x columns",
+            path=source.path,
+        )
+    if where.index >= value.shape[1]:
+        raise InputError(
+            f"{where.text!r}: column {where.index} is out of range: {base!r} is "
+            f"{value.shape[0]} x {value.shape[1]} (columns 0 to {value.shape[1] - 1})",
+            path=source.path,
+        )
+    return value[:, where.index]
 
 
 def _finite_scale(value: float, text: str, role: str, path: Path) -> float:

@@ -20,9 +20,11 @@ EMPS_CONTROLLER = (
 
 
 def _emps_command(src, out):
+    # As README writes it: a closed-loop log with the controller that made it.
     return (
         f"import {src} -o {out} --kind closed_loop --joint prismatic --channel time=t "
-        "--channel position=qm --channel reference=qg --channel torque=vir*gtau"
+        "--channel position=qm --channel reference=qg --channel torque=vir*gtau "
+        f"--controller '{EMPS_CONTROLLER}'"
     )
 
 
@@ -83,7 +85,7 @@ def test_import_inspect_export_round_trip(tmp_path, emps_mat, capsys):
 
 def test_shipped_recordings_are_what_their_commands_make(tmp_path, emps_mat, pendulum_txt, capsys):
     emps = tmp_path / "emps.mcap"
-    command = _emps_command(emps_mat, emps) + f" --name emps --controller '{EMPS_CONTROLLER}'"
+    command = _emps_command(emps_mat, emps) + " --name emps"
     assert _run(command, capsys)[0] == 0
     shipped = read_recording(ROOT / "recordings" / "emps.mcap")
     assert shipped == read_recording(emps)

@@ -1,15 +1,20 @@
-"""`diffsim import`: a CSV, TXT or MAT log into a recording (.mcap), through a column mapping."""
+"""`diffsim import`: a CSV, TXT or MAT log or a ROS 2 bag into a recording (.mcap), through a
+column mapping."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-HELP = "import a CSV, TXT or MAT log into a recording (.mcap)"
+HELP = "import a CSV, TXT or MAT log or a ROS 2 bag into a recording (.mcap)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("src", metavar="SRC", help="the log: .csv, .txt (any delimiter) or .mat")
+    parser.add_argument(
+        "src",
+        metavar="SRC",
+        help="the log: .csv, .txt (any delimiter), .mat, or a ROS 2 bag (.mcap)",
+    )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
     parser.add_argument(
         "--kind", required=True, help="trial kind: chirp, free_swing, step, closed_loop, ..."
@@ -25,13 +30,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         required=True,
         metavar="ROLE=SOURCE[*SCALE][:UNIT]",
-        help="map a column (name or 0-based index) or MAT variable to a role, e.g. "
-        "torque=vir*gtau or position=0:deg; repeat for each channel",
+        help="map a column (name or 0-based index), a MAT variable (data[1]: its column 1; "
+        "log.q: a struct field) or a bag's TOPIC.FIELD[KEY] to a role, e.g. torque=vir*gtau, "
+        "position=0:deg, position=/joint_states.position[knee]; repeat for each channel",
     )
     parser.add_argument(
         "--controller",
         metavar="JSON",
         help='the controller that produced the log, e.g. \'{"type": "cascade", "kp": 160.18}\'',
+    )
+    parser.add_argument(
+        "--gravity",
+        choices=("on", "off"),
+        help="whether gravity acts on the joint (default: on for free_swing and walking)",
     )
     parser.add_argument("--force", action="store_true", help="replace OUT if it exists")
 
@@ -65,9 +76,18 @@ def run(args: argparse.Namespace) -> int:
             channels=args.channel,
             name=args.name,
             controller=controller,
+            gravity=None if args.gravity is None else args.gravity == "on",
         )
     for w in caught:  # one line each, without Python's file:line prefix
         print(f"diffsim import: warning: {w.message}", file=sys.stderr)
+    if args.kind == "closed_loop" and controller is None:
+        print(
+            f"diffsim import: warning: {args.src}: a closed_loop log without --controller: "
+            "identify would fit it as open-loop playback of its recorded torque (no feedback "
+            "from the simulated position), and warns so; give the controller that made it, "
+            'e.g. --controller \'{"type": "cascade", "kp": ..., "kv": ...}\'',
+            file=sys.stderr,
+        )
     write_recording(args.output, recording, force=args.force)
     trial = recording.trials[0]
     print(

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-HELP = "show the trials, rates, gaps and channel ranges of a recording"
+HELP = "show the trials, rates, gaps and channel ranges of a recording (or a ROS 2 bag's topics)"
 
 GAP_FACTOR = 1.5  # a spacing above 1.5 x the median is a gap (a dropped sample at least)
+JITTER_TOLERANCE = 1e-3  # as diffsim.importers.clock: below it the clock is a grid
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", metavar="REC.mcap")
+    parser.add_argument("recording", metavar="REC.mcap", help="a recording, or a ROS 2 bag")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -23,6 +24,7 @@ def summary(recording) -> list[dict]:
         spacing = np.diff(trial.time)
         median = float(np.median(spacing))
         gaps = np.flatnonzero(spacing > GAP_FACTOR * median)
+        clock = _clock(trial.time)
         out.append(
             {
                 "name": trial.name,
@@ -32,6 +34,7 @@ def summary(recording) -> list[dict]:
                 "rate": 1.0 / median,
                 "samples": int(trial.time.size),
                 "gaps": [{"time": float(trial.time[k]), "length": float(spacing[k])} for k in gaps],
+                "jitter": clock.jitter,
                 "channels": {
                     role: {
                         "unit": c.unit,
@@ -48,9 +51,19 @@ def summary(recording) -> list[dict]:
 
 def run(args: argparse.Namespace) -> int:
     import json
+    from pathlib import Path
 
     from .._mcap import read_recording
+    from ..importers.ros2 import bag_summary, is_ros2
 
+    path = Path(args.recording)
+    if path.is_file() and is_ros2(path):
+        bag = bag_summary(path)
+        if args.json:
+            print(json.dumps(bag, indent=2))
+        else:
+            _print_bag(path, bag)
+        return 0
     trials = summary(read_recording(args.recording))
     if args.json:
         print(json.dumps(trials, indent=2))
@@ -72,7 +85,8 @@ def _print(trials: list[dict]) -> None:
         console.print(
             f"[bold]{t['name']}[/bold]: {t['kind']}, {t['joint']}, {t['samples']} samples, "
             f"{t['duration']:.6g} s at {t['rate']:.6g} Hz, {len(t['gaps'])} gap(s)"
-            + (f": {gaps}{more}" if t["gaps"] else ""),
+            + (f": {gaps}{more}" if t["gaps"] else "")
+            + (f", jitter {100 * t['jitter']:.3g} % rms" if t["jitter"] > JITTER_TOLERANCE else ""),
             soft_wrap=True,
         )
         table = Table()
@@ -81,6 +95,27 @@ def _print(trials: list[dict]) -> None:
         for role, c in t["channels"].items():
             table.add_row(role, c["unit"], f"{c['min']:.6g}", f"{c['max']:.6g}")
         console.print(table)
-        for key in ("source", "controller"):
+        for key in ("source", "controller", "gravity", "time"):
             if key in t["metadata"]:
                 console.print(f"{key}: {json.dumps(t['metadata'][key])}", soft_wrap=True)
+
+
+def _clock(time):
+    from ..importers.clock import clock
+
+    return clock(time)
+
+
+def _print_bag(path, topics: list[dict]) -> None:
+    """One line a topic (long type and field lists would not fit a table's columns)."""
+    print(f"{path}: a ROS 2 bag, {len(topics)} topic(s)")
+    for t in topics:
+        rate = "" if t["rate"] is None else f", {t['rate']:.5g} Hz"
+        clock = "header.stamp" if t.get("stamped") else "log time"
+        line = f"  {t['topic']}: {t['type']}, {t['messages']} messages{rate}, time from {clock}"
+        if t.get("fields"):
+            line += f"; fields: {', '.join(t['fields'])}"
+        if t.get("joints"):
+            line += f"; joints: {', '.join(t['joints'])}"
+        print(line)
+    print("import with --channel ROLE=TOPIC.FIELD (a number) or ROLE=TOPIC.FIELD[JOINT or INDEX]")
