@@ -2,9 +2,14 @@
 
 A trial is open loop (its `torque` channel drives the joint through `Playback`), closed loop
 (its metadata names a controller, which is simulated from the `reference` channel), or
-unforced (a free swing). Whether gravity acts follows the kind: free swings and walking have
-it; chirps, steps and sines are taken to be horizontal; `"gravity": true/false` in the trial
-metadata overrides that.
+unforced (a free swing). A recorded `external` torque (a load, an interaction force) acts
+beside either. Whether gravity acts follows the kind: free swings and walking have it;
+chirps, steps and sines are taken to be horizontal; `"gravity": true/false` in the trial
+metadata (`diffsim import --gravity`) overrides that.
+
+A trial whose clock jitters (`diffsim.importers.clock`) is resampled onto an even grid of its
+mean spacing (position and reference by cubic spline, torques linearly), and says so in its
+`notes`; one with gaps is refused.
 """
 
 from __future__ import annotations
@@ -15,11 +20,16 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.interpolate
 import scipy.signal
 
 from diffsim import InputError, Trial
+from diffsim.importers.clock import clock
 
 _GRAVITY_KINDS = ("free_swing", "walking")
+_USED = ("position", "torque", "reference", "external")
+# Recorded but not fitted: measured velocity and torque check a fit (report), not drive it.
+_NOT_FITTED = ("velocity", "torque_measured", "current", "voltage", "phase")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -36,6 +46,9 @@ class TrialData:
         reference: reference position [rad or m]; None if none.
         controller: the controller spec from the metadata; None for open loop.
         gravity: whether gravity acts on the joint in this trial.
+        external: external torque on the joint [N m or N]; None if none recorded.
+        start: seconds cut from the recorded start (a window or a detected release).
+        notes: what was done to the recorded trial, or doubts about it, for the user.
     """
 
     name: str
@@ -47,6 +60,9 @@ class TrialData:
     reference: np.ndarray | None = None
     controller: Mapping[str, Any] | None = None
     gravity: bool = False
+    external: np.ndarray | None = None
+    start: float = 0.0
+    notes: tuple[str, ...] = ()
 
     @property
     def closed_loop(self) -> bool:
@@ -54,8 +70,9 @@ class TrialData:
 
     @property
     def forced(self) -> bool:
-        """Whether a torque drives the joint (so the torque scale, the inertia, is known)."""
-        return self.torque is not None
+        """Whether a known torque drives the joint (so the torque scale, the inertia, is
+        known): the actuator's or an external one."""
+        return self.torque is not None or self.external is not None
 
     def __len__(self) -> int:
         return len(self.position)
@@ -68,28 +85,22 @@ def trial_data(trial: Trial, *, source: str = "") -> TrialData:
         raise InputError(f"{where} has no 'position' channel (channels: {list(trial.channels)})")
     if trial.time.size < 50:
         raise InputError(f"{where} has only {trial.time.size} samples; a fit needs at least 50")
-    steps = np.diff(trial.time)
-    period = trial.sample_period
-    uneven = np.flatnonzero(np.abs(steps - period) > 0.01 * period)
-    if uneven.size:
-        k = int(uneven[0])
-        raise InputError(
-            f"{where}: uneven sampling at sample {k + 1} (step {steps[k]:g} s, median {period:g} s)"
-        )
     channels = {}
-    for role in ("position", "torque", "reference"):
+    for role in _USED:
         if role in trial.channels:
             values = np.asarray(trial[role], dtype=np.float64)
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
                 raise InputError(f"{where}, channel {role!r}, sample {bad[0]}: not finite")
             channels[role] = values
+    period, channels, notes = _on_grid(trial, channels, where)
     controller = trial.metadata.get("controller")
     if controller is not None and controller.get("type") not in (None, "playback"):
         if "reference" not in channels:
             raise InputError(
                 f"{where}: closed loop ({controller.get('type')}) but no 'reference' channel"
             )
+    notes += _unused(trial, channels, controller, where)
     gravity = bool(trial.metadata.get("gravity", trial.kind in _GRAVITY_KINDS))
     if trial.joint != "rotary":
         gravity = False
@@ -103,7 +114,58 @@ def trial_data(trial: Trial, *, source: str = "") -> TrialData:
         reference=channels.get("reference"),
         controller=dict(controller) if controller else None,
         gravity=gravity,
+        external=channels.get("external"),
+        notes=tuple(notes),
     )
+
+
+def _on_grid(trial: Trial, channels: dict, where: str) -> tuple[float, dict, list[str]]:
+    """(sample period [s], channels on an even grid, notes): as recorded when the clock is a
+    grid; resampled onto the grid of the mean spacing when it jitters; `InputError` on gaps."""
+    c = clock(trial.time)
+    if c.gaps.size:
+        k = int(c.gaps[0])
+        step = float(trial.time[k + 1] - trial.time[k])
+        raise InputError(
+            f"{where}: uneven sampling at sample {k + 1} (step {step:g} s, median {c.period:g} s): "
+            f"a gap ({c.gaps.size} in all); fit the parts on either side as separate trials"
+        )
+    if not c.jittered:
+        return trial.sample_period, channels, []
+    n = trial.time.size
+    grid = trial.time[0] + (trial.time[-1] - trial.time[0]) * np.arange(n) / (n - 1)
+    period = float(grid[1] - grid[0])
+    out = {}
+    for role, values in channels.items():
+        if role in ("position", "reference"):
+            out[role] = scipy.interpolate.CubicSpline(trial.time, values)(grid)
+        else:
+            out[role] = np.interp(grid, trial.time, values)
+    note = (
+        f"{where}: the clock jitters ({c.describe()}): fitted on an even {1 / period:.6g} Hz "
+        "grid of its mean spacing, onto which the recorded samples were resampled (position "
+        "and reference by cubic spline, torques linearly), not on the recorded time stamps"
+    )
+    return period, out, [note]
+
+
+def _unused(trial: Trial, channels: dict, controller, where: str) -> list[str]:
+    """Notes on what the fit will not use, or use differently from what the log meant."""
+    notes = []
+    if trial.kind == "closed_loop" and not controller:
+        notes.append(
+            f"{where} is closed_loop but names no controller: fitted as open-loop playback "
+            "of its recorded torque, with no feedback from the simulated position (an "
+            "integrating plant drifts, and the inertia and friction absorb it); re-import it "
+            "with the controller that made it (diffsim import --controller JSON)"
+        )
+    for role in trial.channels:
+        if role in channels:
+            continue
+        base = role.rsplit(".", 1)[-1]
+        why = "a recorded check, not an input" if base in _NOT_FITTED else "no fit uses this role"
+        notes.append(f"{where}: channel {role!r} is not used by the fit ({why})")
+    return notes
 
 
 def window(trial: TrialData, start: float | None, end: float | None) -> TrialData:
@@ -125,6 +187,8 @@ def window(trial: TrialData, start: float | None, end: float | None) -> TrialDat
         position=cut(trial.position),
         torque=cut(trial.torque),
         reference=cut(trial.reference),
+        external=cut(trial.external),
+        start=trial.start + first * trial.sample_period,
     )
 
 

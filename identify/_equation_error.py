@@ -105,6 +105,8 @@ def _trial_rows(trial: TrialData, model: str, grid, cutoff, names, fixed, min_sp
     columns.update(_friction_columns(model, dq, grid))
     columns = {n: np.broadcast_to(c, (len(q), g)) for n, c in columns.items()}
     y = np.zeros_like(q) if trial.torque is None else trial.torque[keep].copy()
+    if trial.external is not None:  # a known load or interaction torque acts beside it
+        y += trial.external[keep]
     y = np.broadcast_to(y[:, None], (len(q), g)).copy()
     for name, value in fixed.items():
         if name in columns:

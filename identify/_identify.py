@@ -53,6 +53,7 @@ from ._output_error import (
     trial_problem,
 )
 from ._parameters import Parameterisation, check_physical, parameterise, physical_names
+from ._release import released
 from ._traces import fit_trace, response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
@@ -212,6 +213,9 @@ def identify(
     if window is not None:
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
+    else:  # a free swing from its release on (what is cut is said in its notes)
+        data = [released(t) for t in data]
+        held_out = [released(t) for t in held_out]
     joint = check_joint(data + held_out)
     options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts, delay)
     notes = _notes(data, fix or {})
@@ -228,6 +232,10 @@ def identify(
             model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
         )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    # What was done to the recorded trials (resampled, cut at a release) or left unused.
+    trial_notes = [n for t in data + held_out for n in t.notes]
+    chosen = dataclasses.replace(chosen, warnings=[*trial_notes, *chosen.warnings])
+    fits[chosen.friction] = chosen
     if bootstrap:
         if bootstrap_block is None:
             blocks = [max(1, b) for b in chosen.uncertainty["bandwidth"].values()]
@@ -346,7 +354,10 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
                 delay=bool(
-                    options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0
+                    options.delay
+                    and t.torque is not None
+                    and not t.closed_loop
+                    and np.ptp(t.torque) > 0
                 ),
             )
         )
@@ -521,6 +532,7 @@ def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dic
         "samples": len(t),
         "segments": problem.segments,
         "gravity": t.gravity,
+        "start": t.start,
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
         "position_offset": offset,

@@ -147,6 +147,7 @@ def trial_problem(
     zeros = np.zeros(total)
     torque = zeros if trial.torque is None else _pad(trial.torque, total)
     reference = zeros if trial.reference is None else _pad(trial.reference, total)
+    external = zeros if trial.external is None else _pad(trial.external, total)
     if trial.reference is not None and n < total:
         reference[n:] = trial.reference[-1]
     rows = {k: _segment(v, segments, ticks) for k, v in (("w", weight), ("q", measured))}
@@ -162,7 +163,7 @@ def trial_problem(
         reference=jnp.asarray(reference_rows),
         reference_velocity=jnp.asarray(np.gradient(reference_rows, trial.sample_period, axis=1)),
         torque=jnp.asarray(_segment(torque, segments, ticks)),
-        external=jnp.zeros((segments, ticks + 1)),
+        external=jnp.asarray(_segment(external, segments, ticks)),
         initial_position=jnp.asarray(start_position),
         initial_velocity=jnp.asarray(start_velocity),
         sample_period=trial.sample_period,
