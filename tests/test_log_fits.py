@@ -169,8 +169,8 @@ def test_external_torque_is_used_in_the_fit_and_the_validation(tmp_path, capsys)
 def test_external_torque_reaches_the_fit_problem_and_the_equation_error():
     # Without a fit (the slow test above fits): the recorded external torque is what the
     # simulated segments and the equation-error rows see, not zeros.
-    from identify._equation_error import equation_error
-    from identify._problem import trial_problem
+    from identify.initial._equation_error import equation_error
+    from identify.lsq._problem import trial_problem
 
     t = np.arange(200) / RATE
     external = np.array([_pulses(s) for s in t])

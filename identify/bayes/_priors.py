@@ -57,6 +57,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import InputError
+from diffsim.documents.posterior import NOISE_PREFIX
 
 DISTRIBUTIONS: dict[str, tuple[str, str]] = {
     "uniform": ("low", "high"),
@@ -67,7 +68,6 @@ DISTRIBUTIONS: dict[str, tuple[str, str]] = {
 }
 NOISE_FAMILIES = ("gaussian", "student-t")
 RESIDUALS = ("autocorrelated", "white")
-NOISE_PREFIX = "noise_std."
 
 _POSITIVE = ("inertia", "stribeck_velocity", "bristle_stiffness", "gravity")
 _DECADES = 3.0
