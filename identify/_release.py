@@ -97,12 +97,12 @@ def detect_release(trial: TrialData) -> Release | None:
             break
         k += 1
     start = int(turns[k])
-    if start == 0:
+    if not reasons:  # nothing before the largest deflection, and its half swing is free
         return None
     time = start * trial.sample_period
     why = (
         f"trial {trial.name!r}: free swing released at {time:.4g} s (detected): the "
-        f"{time:.4g} s before it are cut, as " + "; ".join(reasons or ["it starts there"])
+        f"{time:.4g} s before it are cut, as " + "; ".join(reasons)
     )
     return Release(start, time, why)
 
