@@ -191,3 +191,45 @@ def test_external_torque_reaches_the_fit_problem_and_the_equation_error():
     without = equation_error([dataclasses.replace(data, external=None)], friction="viscous",
                              free=("inertia", "damping"), fixed={})  # fmt: skip
     assert with_load.values != without.values
+
+
+# The pendulum of recordings/free_swing.mcap as identified from its detected release (coulomb
+# friction; per unit inertia): what the simulated third release below swings with.
+REAL_PENDULUM = {"inertia": 1.0, "damping": 0.262, "coulomb": 1.744, "gravity": 120.26}
+
+
+def three_releases(folder):
+    """Three releases of the real pendulum, as recordings in `folder`:
+
+    - `release_a`: the real log, recordings/free_swing.mcap, as it is;
+    - `release_b`: the same log with its first 0.15 s cut (a recorder triggered later, still
+      in the hand-touched half swing): real data, not an independent release;
+    - `release_c`: simulated (tests/make_logs.py's integrator) with REAL_PENDULUM from rest at
+      -2.37 rad (the real log's first turning point), a hand braking it (5 N m s/rad per unit
+      inertia) for its first 0.35 s, 1 kHz, 5 s, through a 4000-count encoder like the real.
+    """
+    (real,) = read_recording("recordings/free_swing.mcap").trials
+    paths = []
+    write = lambda name, trial: (
+        paths.append(folder / f"{name}.mcap") or write_recording(paths[-1], Recording((trial,)))
+    )
+    write("release_a", dataclasses.replace(real, name="release_a"))
+    k = 150
+    channels = {"position": Channel(real["position"][k:], "rad")}
+    write("release_b", Trial("release_b", "free_swing", "rotary", real.time[k:] - real.time[k], channels, {}))  # fmt: skip
+    t = np.arange(5000) / 1000
+    q = make_logs.quantise(make_logs.swing(t, REAL_PENDULUM, hand=(0.35, 5.0), q0=-2.37), 4000)
+    write("release_c", _swing_trial(q, t, name="release_c"))
+    return paths
+
+
+@pytest.mark.slow  # three coulomb fits of 5000 samples: minutes on the shared machine
+def test_three_releases_agree_within_3_percent_without_a_window(tmp_path, capsys):
+    gravity = []
+    for path in three_releases(tmp_path):
+        model = tmp_path / f"{path.stem}.json"
+        code, _, err = _run(f"identify {path} --friction coulomb -o {model}", capsys)
+        assert code == 0, err
+        gravity.append(json.loads(model.read_text())["parameters"]["gravity"]["value"])
+    print("gravity / inertia of the three releases:", gravity)
+    assert max(gravity) / min(gravity) < 1.03
