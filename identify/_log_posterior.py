@@ -17,13 +17,20 @@ The sampled vector is theta = [x, z, u]:
   position of one trial.
 
     log p(theta | y) = sum_c sum_{i in c} [log f(r_i / e^{u_c}) - u_c]      (likelihood)
-                       - 1/2 sum_j g_j^2                                   (continuity)
+                       - 1/2 sum_c sum_{j in c} (g_j / s_c)^2              (continuity)
                        + log prior(p(x), sigma) + log |dp/dx| + sum_c log sigma_c
 
 with r_i = (simulated - measured) / noise_c the least-squares residuals, f the standard normal or
-Student-t density, and g_j the multiple-shooting continuity gaps, kept as the fit weighs them
-(a soft constraint that ties segment ends to the next segment's start, not data). The prior is
-of the physical values (`identify._priors`); the Jacobian terms make it one in theta.
+Student-t density, and g_j the multiple-shooting continuity gaps (a soft constraint that ties
+segment ends to the next segment's start, not data). The gaps keep the weight the fit gives them
+relative to the data: they are divided by s_c = exp(u*_c), the channel's residual RMS (in noise
+units) at the least-squares optimum, so that at u = u* the log-likelihood is the least-squares
+cost over the residual variance and its mode in x is the least-squares optimum. Unscaled, they
+were weighed as if the residuals were at the sensor noise: with residuals 30 times the noise
+(model error), the continuity term outweighed the data 250 to 1 and the chain left the optimum
+for parameters that join the segments at the cost of fitting nothing (issue 14). They bring no
+log s term: they are not observations, so the noise scale is the data's. The prior is of the
+physical values (`identify._priors`); the Jacobian terms make it one in theta.
 
 Autocorrelated residuals (model error, encoder quantisation) make the white-noise likelihood
 far too sharp. With `adjust` = C the likelihood is evaluated at x* + C (x - x*) (Ribatet,
@@ -89,6 +96,13 @@ class OutputErrorResiduals(eqx.Module):
             noise.append(float(problem.noise))
         return np.concatenate(index), np.concatenate(mask), np.array(noise)
 
+    def gap_channels(self) -> np.ndarray:
+        """The channel index of each continuity gap [m]."""
+        return np.concatenate(
+            [np.full(2 * (p.segments - 1), c) for c, p in enumerate(self.problems)]
+            + [np.zeros(0, dtype=int)]
+        )
+
 
 def _log_noise_density(noise: str, dof: float, z):
     """log f(z) of a standardised residual."""
@@ -114,6 +128,8 @@ class LogPosterior(eqx.Module):
     profile: Float[Array, "nuisance free"] | None = None  # S of z(x) = z* + S (x - x*)
     anchor: Float[Array, " free"] | None = None  # x*, the optimum S and C are taken about
     adjust: Float[Array, "free free"] | None = None  # C of the curvature adjustment
+    gap_channel: Int[Array, " m"] | None = None  # channel of each continuity gap
+    gap_scale: Float[Array, " channels"] | None = None  # s_c = exp(u*_c) dividing the gaps
 
     @property
     def free_size(self) -> int:
@@ -172,7 +188,9 @@ class LogPosterior(eqx.Module):
         data, gaps = self.residuals(*self.likelihood_point(theta))
         scale = jnp.exp(u)[self.channel]
         log_f = _log_noise_density(self.noise_family, self.dof, data / scale)
-        likelihood = jnp.sum(self.mask * (log_f - jnp.log(scale))) - 0.5 * jnp.sum(gaps**2)
+        likelihood = jnp.sum(self.mask * (log_f - jnp.log(scale))) - 0.5 * jnp.sum(
+            self.scaled_gaps(gaps) ** 2
+        )
         sampled = self.physical(theta)
         # log sigma_c = log noise_c + u_c: the Jacobian of sigma in u is sigma.
         log_prior = (
@@ -182,6 +200,12 @@ class LogPosterior(eqx.Module):
         )
         total = likelihood + log_prior
         return jnp.where(jnp.isfinite(total), total, -jnp.inf)
+
+    def scaled_gaps(self, gaps: Float[Array, " m"]) -> Float[Array, " m"]:
+        """The continuity gaps over their channel's s_c (as the fit weighs them)."""
+        if self.gap_scale is None or self.gap_channel is None:
+            return gaps
+        return gaps / self.gap_scale[self.gap_channel]
 
     def batched(self, thetas: Float[Array, "walkers theta"]) -> Float[Array, " walkers"]:
         return _batched(self, thetas)
@@ -208,11 +232,14 @@ def log_posterior(
     profile: np.ndarray | None = None,
     anchor: np.ndarray | None = None,
     adjust: np.ndarray | None = None,
+    gap_scale: np.ndarray | None = None,
 ) -> LogPosterior:
     """Assemble the log-posterior of an output-error problem; with `held` (the nuisance
     values z*) the nuisance is not sampled, and with `profile` S it follows z* + S (x - x*),
-    x* = `anchor`; `adjust` C evaluates the likelihood at x* + C (x - x*)."""
+    x* = `anchor`; `adjust` C evaluates the likelihood at x* + C (x - x*); `gap_scale` [channels]
+    divides each channel's continuity gaps (s_c, the residual RMS at the optimum)."""
     channel, mask, noise = residuals.channels()
+    gap_channel = residuals.gap_channels() if hasattr(residuals, "gap_channels") else None
     return LogPosterior(
         param,
         residuals,
@@ -227,6 +254,8 @@ def log_posterior(
         None if profile is None else jnp.asarray(profile),
         None if anchor is None else jnp.asarray(anchor),
         None if adjust is None else jnp.asarray(adjust),
+        None if gap_channel is None else jnp.asarray(gap_channel),
+        None if gap_scale is None else jnp.asarray(gap_scale),
     )
 
 
@@ -238,7 +267,7 @@ def _scaled_jacobian(posterior: LogPosterior, theta):
 
     def scaled(xz):
         data, gaps = posterior.residuals(*posterior.likelihood_point(jnp.concatenate([xz, u])))
-        return jnp.concatenate([data * posterior.mask / scale, gaps])
+        return jnp.concatenate([data * posterior.mask / scale, posterior.scaled_gaps(gaps)])
 
     return jax.jacfwd(scaled)(theta[: k + m])
 

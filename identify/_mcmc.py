@@ -3,11 +3,15 @@
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
 `identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
-The moves are emcee's differential-evolution mixture (DEMove 0.8, DESnookerMove 0.2, as
+The moves are a differential-evolution mixture (emcee's DEMove 0.8, a snooker move 0.2, as
 emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
 steps, 3 dimensions, 32 walkers), so a third of the steps for the same effective samples;
-`moves="stretch"` keeps emcee's default. Diagnostics follow emcee's documentation:
+`moves="stretch"` keeps emcee's default. The snooker move is `SnookerMove` here, not emcee's
+`DESnookerMove`: emcee 3.1.6's projects on delta / sqrt(|delta|), not the unit vector, and takes
+half the Metropolis factor (|q - z| / |s - z|)^(d - 1) (fixed upstream in dfm/emcee#531, not
+released): it does not keep the target, and narrowed a Student-t posterior's std by 5 % at
+32 x 4000 steps (issue 19), 5 times the Monte Carlo error. Diagnostics follow emcee's documentation:
 
 - acceptance fraction of each walker (0.2 to 0.5 is healthy);
 - integrated autocorrelation time tau of each parameter (`emcee.autocorr.integrated_time`,
@@ -347,11 +351,37 @@ def run_chain(
     )
 
 
+class SnookerMove(emcee.moves.RedBlueMove):
+    """ter Braak and Vrugt's (2008) snooker update: along the line through the walker s and a
+    random walker z of the complement, by gamma times the projection of the difference of two
+    more on that line's unit vector e; accepted with the factor (|q - z| / |s - z|)^(d - 1)."""
+
+    def __init__(self, gamma: float = 1.7):
+        self.gamma = gamma
+        super().__init__(nsplits=4)
+
+    def get_proposal(self, s, c, random):
+        walkers, ndim = s.shape
+        sizes = list(map(len, c))
+        q = np.empty_like(s)
+        log_factor = np.empty(walkers, dtype=np.float64)
+        for i in range(walkers):
+            w = np.array([c[j][random.randint(sizes[j])] for j in range(3)])
+            random.shuffle(w)
+            z, z1, z2 = w
+            delta = s[i] - z
+            norm = np.linalg.norm(delta)
+            e = delta / norm
+            q[i] = s[i] + self.gamma * e * np.dot(e, z1 - z2)
+            log_factor[i] = (ndim - 1.0) * (np.log(np.linalg.norm(q[i] - z)) - np.log(norm))
+        return q, log_factor
+
+
 def _moves(name: str):
     if name == "stretch":
         return None
     if name == "de":
-        return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+        return [(emcee.moves.DEMove(), 0.8), (SnookerMove(), 0.2)]
     raise ValueError(f"moves {name!r} is not 'de' or 'stretch'")
 
 

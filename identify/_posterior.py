@@ -259,7 +259,8 @@ def prepare(
         nuisance = "sample" if m <= MAX_SAMPLED_NUISANCE else "profile"
     sample = nuisance == "sample"
     prior_ = _priors.prior([specs[n] for n in names])
-    full = log_posterior(param, residuals, prior_, likelihood, m)
+    gap_scale = np.exp(u)  # the fit's weight of the continuity gaps relative to the data
+    full = log_posterior(param, residuals, prior_, likelihood, m, gap_scale=gap_scale)
     theta_full = np.concatenate([x, u])
     profile = nuisance_profile(full, theta_full) if nuisance == "profile" and m else None
     adjust = None
@@ -278,6 +279,7 @@ def prepare(
         profile=profile,
         anchor=x[:k],
         adjust=adjust,
+        gap_scale=gap_scale,
     )
     theta = np.concatenate([x if sample else x[:k], u])
     dims = theta.size
