@@ -191,15 +191,19 @@ class LogPosterior(eqx.Module):
         likelihood = jnp.sum(self.mask * (log_f - jnp.log(scale))) - 0.5 * jnp.sum(
             self.scaled_gaps(gaps) ** 2
         )
+        total = likelihood + self.log_prior(theta)
+        return jnp.where(jnp.isfinite(total), total, -jnp.inf)
+
+    def log_prior(self, theta: Float[Array, " theta"]) -> Float[Array, ""]:
+        """The prior's log-density in theta: of the physical values, with the Jacobians."""
+        x = theta[: self.free_size]
         sampled = self.physical(theta)
         # log sigma_c = log noise_c + u_c: the Jacobian of sigma in u is sigma.
-        log_prior = (
+        return (
             self.prior(sampled)
             + self._log_jacobian(x)
             + jnp.sum(jnp.log(sampled[-self.channels :]))
         )
-        total = likelihood + log_prior
-        return jnp.where(jnp.isfinite(total), total, -jnp.inf)
 
     def scaled_gaps(self, gaps: Float[Array, " m"]) -> Float[Array, " m"]:
         """The continuity gaps over their channel's s_c (as the fit weighs them)."""

@@ -27,7 +27,7 @@ from diffsim import InputError
 from diffsim._files import atomic_open
 from diffsim._units import parameter_unit, role_unit
 
-from . import _mcmc, _posterior_predictive, _priors
+from . import _mcmc, _posterior_checks, _posterior_predictive, _priors
 from ._log_posterior import (
     FitProblem,
     LogPosterior,
@@ -198,7 +198,29 @@ def sample_problem(
         progress=progress,
         say=say,
     )
+    chain = _checked(start, chain, std or {})
     return _posterior_of(start, chain, problem, trial_names, predictive_draws)
+
+
+def _checked(start: Start, chain: _mcmc.Chain, std: dict[str, float]) -> _mcmc.Chain:
+    """The chain with `_posterior_checks`' warnings; raises when it drifted to a worse fit."""
+    posterior = start.posterior
+    thetas = chain.samples()
+    kept = chain.log_prob[chain.burn :: chain.thin].reshape(-1)
+    best = thetas[int(np.argmax(kept))]
+    values = dict(zip(start.names, np.asarray(posterior.physical(jnp.asarray(start.theta)))))
+    warnings = _posterior_checks.check_chain(
+        names=start.names,
+        values={n: float(v) for n, v in values.items()},
+        std=std,
+        samples=np.asarray(physical_batch(posterior, jnp.asarray(thetas))),
+        log_prob=kept,
+        optimum_log_prob=float(start.log_prob(start.theta[None])[0]),
+        optimum_log_prior=float(posterior.log_prior(jnp.asarray(start.theta))),
+        best_log_prior=float(posterior.log_prior(jnp.asarray(best))),
+        dimensions=start.theta.size,
+    )
+    return dataclasses.replace(chain, warnings=list(chain.warnings) + warnings)
 
 
 @dataclasses.dataclass(frozen=True)
