@@ -16,6 +16,8 @@ from identify._log_posterior import LogPosterior, _log_noise_density, batch_func
 from identify._parameters import parameterise
 from identify._priors import Likelihood, PriorSpec, prior
 
+from ._monte_carlo import coverage_bounds, mean_tolerance, median_tolerance, std_tolerance
+
 # -- a correlated Gaussian through the sampler ------------------------------------------------
 
 MEAN = np.array([1.0, -2.0, 0.5])
@@ -33,11 +35,11 @@ def _start(walkers=32, seed=0):
     return MEAN + 1e-3 * np.random.default_rng(seed).standard_normal((walkers, 3))
 
 
-def test_gaussian_posterior_mean_and_std_within_5_percent():
+def test_gaussian_posterior_mean_and_std_within_their_monte_carlo_error():
     chain = _mcmc.run_chain(gaussian, _start(), names=["a", "b", "c"], steps=3000, seed=1)
     samples = chain.samples()
-    assert np.all(np.abs(samples.mean(0) - MEAN) < 0.05 * STD)
-    np.testing.assert_allclose(samples.std(0), STD, rtol=0.05)
+    assert np.all(np.abs(samples.mean(0) - MEAN) < mean_tolerance(STD, chain.ess))
+    assert np.all(np.abs(samples.std(0) - STD) < std_tolerance(STD, chain.ess))
     assert 0.2 < chain.acceptance.mean() < 0.8
     assert not chain.warnings and chain.converged
 
@@ -203,12 +205,18 @@ def test_line_posterior_is_the_analytic_student_t():
     )
     samples = np.asarray(jax.vmap(posterior.physical)(jnp.asarray(chain.samples())))
     std = np.sqrt(np.diag(cov))
-    assert np.all(np.abs(samples[:, :2].mean(0) - beta) < 0.05 * std)
-    np.testing.assert_allclose(samples[:, :2].std(0), std, rtol=0.05)
-    # sigma^2 | y is scaled inverse chi-squared: its median is rss / chi2.median(nu).
-    assert np.median(samples[:, 2]) == pytest.approx(
-        math.sqrt(rss / scipy.stats.chi2(nu).median()), rel=0.03
-    )
+    ess = chain.ess[:2]
+    # Measured before the snooker move was mended (emcee's, issue 19): std 5.6 % narrow, where
+    # these tolerances are 1.5 % (ESS about 11 000, 4 standard errors).
+    assert np.all(np.abs(samples[:, :2].mean(0) - beta) < mean_tolerance(std, ess))
+    kurtosis = 6.0 / (nu - 4.0)  # of a Student-t
+    assert np.all(np.abs(samples[:, :2].std(0) - std) < std_tolerance(std, ess, kurtosis))
+    # sigma^2 | y is scaled inverse chi-squared: its median is rss / chi2.median(nu), and the
+    # density of sigma = sqrt(rss / c), c ~ chi2(nu), there is f_c(c) 2 c / sigma.
+    c = scipy.stats.chi2(nu).median()
+    sigma = math.sqrt(rss / c)
+    density = scipy.stats.chi2(nu).pdf(c) * 2 * c / sigma
+    assert abs(np.median(samples[:, 2]) - sigma) < median_tolerance(density, chain.ess[2])
 
 
 def test_log_posterior_value_and_vmap():
@@ -317,7 +325,8 @@ def coverage(seeds, steps=1500):
 def test_credible_intervals_are_calibrated_fast():
     fraction, cases = coverage(range(6), steps=800)
     assert cases == 18
-    assert 0.75 <= fraction <= 1.0
+    low, high = coverage_bounds(0.9, cases)  # 90 % intervals, 3 binomial sigma
+    assert low <= fraction <= high
 
 
 @pytest.mark.slow
@@ -330,7 +339,8 @@ def test_credible_intervals_are_calibrated_60_seeds():
     # least squares.
     fraction, cases = coverage(range(60), steps=3000)
     print(f"coverage of 90 % intervals: {fraction:.3f} of {cases} cases")
-    assert 0.80 <= fraction <= 0.98
+    low, high = coverage_bounds(0.9, cases // 2)  # damping and gravity: one case, not two
+    assert low <= fraction <= high
 
 
 def test_mcmc_options_are_checked_before_any_work(tmp_path):
@@ -531,4 +541,5 @@ def test_credible_intervals_are_calibrated_chirp_and_swing_20_seeds():
     # rungs (tau 100-200 steps) or sat 2-4 std off.
     fraction, cases = chirp_swing_coverage(range(20))
     print(f"coverage of 90 % intervals (chirp + free swing): {fraction:.3f} of {cases} cases")
-    assert 0.80 <= fraction <= 0.98
+    low, high = coverage_bounds(0.9, cases // 2)  # correlated pairs (damping, Coulomb ...)
+    assert low <= fraction <= high
