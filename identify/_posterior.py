@@ -208,7 +208,8 @@ def _checked(start: Start, chain: _mcmc.Chain, std: dict[str, float]) -> _mcmc.C
     thetas = chain.samples()
     kept = chain.log_prob[chain.burn :: chain.thin].reshape(-1)
     best = thetas[int(np.argmax(kept))]
-    values = dict(zip(start.names, np.asarray(posterior.physical(jnp.asarray(start.theta)))))
+    optimum = np.asarray(posterior.physical(jnp.asarray(start.theta)))
+    values = dict(zip(start.names, optimum, strict=True))
     warnings = _posterior_checks.check_chain(
         names=start.names,
         values={n: float(v) for n, v in values.items()},

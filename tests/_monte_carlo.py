@@ -26,7 +26,9 @@ def mean_tolerance(std, ess, k: float = K):
 
 
 def std_tolerance(std, ess, excess_kurtosis=0.0, k: float = K):
-    return k * np.asarray(std) * np.sqrt((np.asarray(excess_kurtosis) + 2.0) / (4.0 * np.asarray(ess)))
+    return (
+        k * np.asarray(std) * np.sqrt((np.asarray(excess_kurtosis) + 2.0) / (4.0 * np.asarray(ess)))
+    )
 
 
 def median_tolerance(density_at_median, ess, k: float = K):
