@@ -75,11 +75,13 @@ def influence(b: np.ndarray, blocks: _shooting.TrialBlocks, n: int):
     return series, u[:, samples:].reshape(-1, u.shape[-1])
 
 
-def robust(hessian: np.ndarray, blocks, free: int) -> tuple[np.ndarray, list[int]]:
+def robust(
+    hessian: np.ndarray, blocks, free: int, inverse: np.ndarray | None = None
+) -> tuple[np.ndarray, list[int]]:
     """The HAC sandwich covariance of the first `free` coordinates [free, free], and the
-    bandwidth (lags) used for each trial."""
+    bandwidth (lags) used for each trial; `inverse` replaces the pseudo-inverse of `hessian`."""
     n = hessian.shape[0]
-    b = np.linalg.pinv(hessian)[:free]
+    b = (np.linalg.pinv(hessian) if inverse is None else inverse)[:free]
     cov = np.zeros((free, free))
     bandwidths = []
     for trial in blocks:
@@ -91,3 +93,33 @@ def robust(hessian: np.ndarray, blocks, free: int) -> tuple[np.ndarray, list[int
         cov += omega + gaps.T @ gaps
         bandwidths.append(lags)
     return 0.5 * (cov + cov.T), bandwidths
+
+
+def segment_jackknife(hessian: np.ndarray, blocks, free: int) -> tuple[np.ndarray, int]:
+    """The delete-one-segment jackknife covariance of the first `free` coordinates [free, free],
+    and the number of segments (clusters) it used.
+
+    Each multiple-shooting segment's samples are left out in turn (its continuity gaps kept, so
+    its start state is still tied to its neighbours), and the optimum moves, to first order, by
+    d_s = (H - H_s)^+ g_s with H_s = J_s^T J_s and g_s = J_s^T r_s the segment's share of the
+    Gauss-Newton matrix and of the gradient (the leverage-corrected, "CR3" jackknife). The
+    covariance is (G - 1) / G sum_s (d_s - mean d)(d_s - mean d)^T over all G segments of all
+    trials. Unlike the HAC, it does not assume that the influence series is stationary with
+    correlations shorter than a bandwidth: where the model is wrong, segments that pull the
+    parameters different ways (stick phases against fast ones) widen it by their disagreement.
+    """
+    n = hessian.shape[0]
+    shifts = []
+    for trial in blocks:
+        dense, r = _shooting.dense_rows(trial, n)
+        samples = dense.shape[1] - 2  # the rows after them are the two continuity gaps
+        for jac, res in zip(dense[:, :samples], r[:, :samples], strict=True):
+            left = hessian - jac.T @ jac
+            shifts.append(np.linalg.lstsq(left, jac.T @ res, rcond=1e-12)[0][:free])
+    d = np.asarray(shifts)
+    g = d.shape[0]
+    if g < 2:
+        return np.full((free, free), np.nan), g
+    centred = d - d.mean(axis=0)
+    cov = (g - 1) / g * centred.T @ centred
+    return 0.5 * (cov + cov.T), g

@@ -37,7 +37,7 @@ import numpy as np
 import diffsim
 from diffsim import InputError, Trial
 
-from . import _bootstrap, _covariance, _metrics, _multistart, _selection
+from . import _bootstrap, _covariance, _heterogeneity, _metrics, _multistart, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._equation_error import default_cutoff, equation_error, speed_noise
@@ -84,6 +84,8 @@ class ModelFit:
     # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
     covariance_robust: np.ndarray | None = None
     uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
+    # The delete-one-segment jackknife (`_covariance.segment_jackknife`), physical units.
+    covariance_jackknife: np.ndarray | None = None
     # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
     x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.
@@ -445,6 +447,7 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
     to_physical = np.outer(d, d)
     plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
     robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    jackknife, segments = _covariance.segment_jackknife(fit.hessian, fit.blocks, k)
     safe = np.where(d != 0, d, 1.0)
     method = {
         "estimator": "hac",
@@ -454,7 +457,9 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
         "bandwidth from Sokal's automatic window of the influence series",
         "bandwidth": dict(zip(names, lags, strict=True)),
     }
-    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
+    method["jackknife_segments"] = segments
+    fisher = fit.hessian[:k, :k] / np.outer(safe, safe)
+    return plain, robust * to_physical, fisher, method, jackknife * to_physical
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
@@ -462,7 +467,9 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     values = param.values(shared)
     n_data = sum(len(t) for t in data)
     n_total = int(fit.x.size)
-    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
+    plain, cov, fisher, method, jackknife = _covariances(
+        fit, param, n_data - n_total, [t.name for t in data]
+    )
     std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
     denominator = np.where(std_free > 0, std_free, 1.0)
     correlation = cov / np.outer(denominator, denominator)
@@ -479,6 +486,8 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     for r in trials:
         r.pop("_errors")
     warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
+    names = [t.name for t in data]
+    warnings += _heterogeneity.check(fit.hessian, fit.blocks, param, np.asarray(fit.x), names)
     if "stribeck_velocity" in param.free:
         i = param.free.index("stribeck_velocity")
         if std_free[i] > 0.5 * values["stribeck_velocity"]:
@@ -505,6 +514,7 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
         covariance_robust=cov,
         uncertainty=method,
+        covariance_jackknife=jackknife,
     )  # fmt: skip
 
 
