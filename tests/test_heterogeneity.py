@@ -1,11 +1,11 @@
-"""Trials that disagree (`identify._heterogeneity`): Cochran's Q of each trial's own estimate
+"""Trials that disagree (`identify.lsq._heterogeneity`): Cochran's Q of each trial's own estimate
 against the joint one warns at its stated false-alarm rate, names the parameter and the trials
 when one trial's damping differs, and stays quiet on trials of one joint."""
 
 import numpy as np
 import pytest
 
-from identify._heterogeneity import ALPHA, TrialEstimates, disagreements
+from identify.lsq._heterogeneity import ALPHA, TrialEstimates, disagreements
 
 from ._monte_carlo import coverage_bounds
 

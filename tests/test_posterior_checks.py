@@ -1,4 +1,4 @@
-"""The chain's invariants (`identify._posterior_checks`): the best sample fits at least as well
+"""The chain's invariants (`identify.bayes._posterior_checks`): the best sample fits at least as well
 as least squares, medians stay about the optimum unless the posterior is multimodal; and the
 posterior of a stick-slip swing fitted with the wrong friction model (issue 14's repro, shorter)
 stays at the least-squares optimum."""
@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from identify._posterior_checks import PosteriorError, best_shortfall, check_chain
+from identify.bayes._posterior_checks import PosteriorError, best_shortfall, check_chain
 
 NAMES = ("damping", "gravity", "noise_std.swing")
 VALUES = {"damping": 0.4, "gravity": 7.0}
@@ -97,9 +97,10 @@ SWING = {
 def mismatched_swing():
     """The least-squares fit of a quantised Stribeck swing with the Coulomb model: residuals
     30 times the sensor noise (model error), so the continuity gaps' weight matters."""
+    from diffsim._model import Sensor
+
     import diffsim
     import identify
-    from diffsim._model import Sensor
 
     model = diffsim.parse_model(
         {
@@ -121,7 +122,7 @@ def mismatched_swing():
 
 
 def test_posterior_of_a_mismatched_swing_stays_at_least_squares(mismatched_swing):
-    from identify._posterior import sample_posterior
+    from identify.bayes._posterior import sample_posterior
 
     fit = mismatched_swing
     post = sample_posterior(
@@ -140,8 +141,9 @@ def test_posterior_of_a_mismatched_swing_stays_at_least_squares(mismatched_swing
 def test_continuity_gaps_weighed_at_the_sensor_noise_drift_and_are_caught(mismatched_swing):
     """The old log-posterior (gaps not divided by the residual scale) leaves the optimum; the
     chain's checks say so instead of reporting it."""
-    from identify import _mcmc
-    from identify._posterior import _checked, prepare
+    from identify.bayes import _mcmc
+    from identify.bayes._posterior import prepare
+    from identify.bayes._posterior_checks import checked
 
     fit = mismatched_swing
     names = tuple(t["name"] for t in fit.trials)
@@ -153,4 +155,4 @@ def test_continuity_gaps_weighed_at_the_sensor_noise_drift_and_are_caught(mismat
     start = dataclasses.replace(start, posterior=old, log_prob=log_prob)
     chain = _mcmc.run_chain(log_prob, start.initial, names=start.coordinates, steps=120, seed=1)
     with pytest.raises(PosteriorError, match="drifted to a worse fit"):
-        _checked(start, chain, fit.std)
+        checked(start, chain, fit.std)

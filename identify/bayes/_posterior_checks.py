@@ -29,13 +29,16 @@ array operations on the kept samples):
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 
+import jax.numpy as jnp
 import numpy as np
 import scipy.stats
 
 from diffsim import InputError
 
+from ._log_posterior import physical_batch
 from ._priors import NOISE_PREFIX
 
 MEDIAN_STDS = 3.0
@@ -134,3 +137,26 @@ def check_chain(
         f"{far_best - optimum_log_prob:+.3g}): the least-squares optimum is a local one, or "
         "the priors pull the posterior away from it"
     ]
+
+
+def checked(start, chain, std: Mapping[str, float]):
+    """`chain` (an `_mcmc.Chain` from `_posterior.Start` `start`) with `check_chain`'s warnings
+    added; raises `PosteriorError` when it drifted to a worse fit."""
+    posterior = start.posterior
+    thetas = chain.samples()
+    kept = chain.log_prob[chain.burn :: chain.thin].reshape(-1)
+    best = thetas[int(np.argmax(kept))]
+    optimum = np.asarray(posterior.physical(jnp.asarray(start.theta)))
+    values = dict(zip(start.names, optimum, strict=True))
+    warnings = check_chain(
+        names=start.names,
+        values={n: float(v) for n, v in values.items()},
+        std=std,
+        samples=np.asarray(physical_batch(posterior, jnp.asarray(thetas))),
+        log_prob=kept,
+        optimum_log_prob=float(start.log_prob(start.theta[None])[0]),
+        optimum_log_prior=float(posterior.log_prior(jnp.asarray(start.theta))),
+        best_log_prior=float(posterior.log_prior(jnp.asarray(best))),
+        dimensions=start.theta.size,
+    )
+    return dataclasses.replace(chain, warnings=list(chain.warnings) + warnings)
