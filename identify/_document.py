@@ -19,6 +19,7 @@ Z95 = 1.959963984540054  # the normal 97.5 % quantile: ci95 = value +- Z95 std
 def result_document(result: IdentifyResult) -> dict[str, Any]:
     """MODEL.json: readable by `diffsim.load_model` and `diffsim simulate`."""
     fit = result.chosen
+    identifiable = _identifiable(fit)
     parameters = {}
     for name, value in fit.values.items():
         std = fit.std[name]
@@ -33,6 +34,12 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
             entry["ci95"] = list(fit.bootstrap[name]["ci95"])
         if name in fit.fixed:
             entry["fixed"] = True
+        else:
+            entry["interval_method"] = (
+                "bootstrap" if "bootstrap" in entry else fit.uncertainty.get("estimator", "hac")
+            )
+        if name in identifiable:
+            entry["identifiable"] = identifiable[name]
         parameters[name] = entry
     document: dict[str, Any] = {
         "version": VERSION,
@@ -58,3 +65,23 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
     if result.controller is not None:
         document["controller"] = result.controller
     return jsonable(document)
+
+
+IDENTIFIABLE_CORRELATION = 0.99
+
+
+def _identifiable(fit) -> dict[str, bool]:
+    """name -> whether the data pin each free parameter down: not when its estimate correlates
+    with another's beyond 0.99 in magnitude (static and stribeck_velocity at -0.996: the data
+    tell only a combination of the two), nor when its std exceeds half its magnitude."""
+    corr = np.asarray(fit.correlation, dtype=float)
+    out = {}
+    for i, name in enumerate(fit.names):
+        others = np.delete(np.abs(corr[i]), i) if corr.size else np.zeros(0)
+        tied = bool(others.size and np.nanmax(others) > IDENTIFIABLE_CORRELATION)
+        vague = fit.std[name] > 0.5 * abs(fit.values[name]) and name not in (
+            "offset",
+            "gravity_angle",
+        )
+        out[name] = not (tied or vague)
+    return out

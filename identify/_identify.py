@@ -85,8 +85,10 @@ class ModelFit:
     # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
     covariance_robust: np.ndarray | None = None
     uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
-    # The delete-one-segment jackknife (`_covariance.segment_jackknife`), physical units.
+    # The delete-one-segment jackknife (`_covariance.segment_jackknife`) and the HAC alone,
+    # physical units; covariance_robust is the HAC widened to the jackknife (`widened`).
     covariance_jackknife: np.ndarray | None = None
+    covariance_hac: np.ndarray | None = None
     # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
     x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.
@@ -447,20 +449,23 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
     d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
     to_physical = np.outer(d, d)
     plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
-    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    hac, lags = _covariance.robust(fit.hessian, fit.blocks, k)
     jackknife, segments = _covariance.segment_jackknife(fit.hessian, fit.blocks, k)
+    robust = _covariance.widened(hac, jackknife)
     safe = np.where(d != 0, d, 1.0)
     method = {
-        "estimator": "hac",
+        "estimator": "hac+segment_jackknife",
         "std": "covariance_robust",
         "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
-        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
-        "bandwidth from Sokal's automatic window of the influence series",
+        "covariance_robust": "HAC sandwich H^-1 Omega H^-1 (Parzen kernel, per-trial "
+        "bandwidth from Sokal's automatic window of the influence series), each parameter's "
+        "variance raised to the delete-one-segment jackknife's where that is larger, the HAC "
+        "correlations kept (tests/test_interval_coverage.py measures why)",
         "bandwidth": dict(zip(names, lags, strict=True)),
+        "jackknife_segments": segments,
     }
-    method["jackknife_segments"] = segments
     fisher = fit.hessian[:k, :k] / np.outer(safe, safe)
-    return plain, robust * to_physical, fisher, method, jackknife * to_physical
+    return plain, robust * to_physical, fisher, method, (jackknife * to_physical, hac * to_physical)
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
@@ -515,7 +520,8 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
         covariance_robust=cov,
         uncertainty=method,
-        covariance_jackknife=jackknife,
+        covariance_jackknife=jackknife[0],
+        covariance_hac=jackknife[1],
     )  # fmt: skip
 
 

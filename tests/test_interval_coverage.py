@@ -9,13 +9,16 @@ free swing, 16384-count encoder, 1e-4 rad noise), 20 seeds each:
   explicit friction), where diffsim's located-reversal step is not the data's integrator.
 
 For each fit the reported intervals (MODEL.json's std and ci95) of inertia, damping, Coulomb,
-static and gravity are checked against the truth. The sweeps are `slow`; a fast version runs
-three independent seeds with a bound from the binomial error.
+static and gravity are checked against the truth. The sweeps are `slow` (about 30 min each on
+the loaded two cores); `python -m tests.test_interval_coverage {own|independent} SEEDS` prints
+the table of benchmarks/RESULTS.md. The fast test fits one independent seed.
 """
 
 from __future__ import annotations
 
 import functools
+import json
+import sys
 import time
 
 import numpy as np
@@ -34,9 +37,7 @@ def _clean():
     """The Karnopp positions of the chirp and of the swing (one simulation; seeds add noise)."""
     chirp, swing = _recordings(0)
     period = chirp.sample_period
-    torque = np.asarray(chirp.channels["position"].values) * 0 + np.asarray(
-        chirp.channels["torque"].values
-    )
+    torque = np.asarray(chirp.channels["torque"].values)
     q_chirp = K.karnopp(dict(TRUTH), torque, period)
     swing_torque = np.zeros(len(swing.time))
     start = float(swing.metadata.get("initial_position", 1.5))
@@ -59,51 +60,84 @@ def own(seed: int):
     return _recordings(seed)
 
 
-def fit_intervals(trials):
-    """{name: (value, std of each estimator)} of one stribeck fit."""
+def fit_intervals(trials) -> dict[str, tuple[float, ...]]:
+    """name -> (value, HAC std, jackknife std, Gauss-Newton std, reported std) of one fit."""
     from identify import identify
 
     fit = identify(trials, friction="stribeck").chosen
     k = {n: i for i, n in enumerate(fit.names)}
-    hac = np.sqrt(np.diag(fit.covariance_robust))
+    hac = np.sqrt(np.diag(fit.covariance_hac))
     jack = np.sqrt(np.diag(fit.covariance_jackknife))
     gn = np.sqrt(np.diag(fit.covariance))
     return {n: (fit.values[n], hac[k[n]], jack[k[n]], gn[k[n]], fit.std[n]) for n in CHECKED}
 
 
-def sweep(make, seeds):
+ESTIMATORS = {"hac": 1, "jackknife": 2, "gauss_newton": 3, "reported": 4}
+
+
+def z_scores(rows) -> dict[str, np.ndarray]:
+    """estimator -> (estimate - truth) / std [seeds, parameters]."""
     truth = dict(TRUTH, gravity=SWING_GRAVITY)
-    rows = []
-    for seed in seeds:
-        rows.append(fit_intervals(make(seed)))
-    z = {
+    return {
         est: np.array([[(r[n][0] - truth[n]) / r[n][i] for n in CHECKED] for r in rows])
-        for i, est in ((1, "hac"), (2, "jackknife"), (3, "gauss_newton"), (4, "reported"))
+        for est, i in ESTIMATORS.items()
     }
-    return rows, z
+
+
+def table(which: str, rows) -> str:
+    lines = [f"{which}, {len(rows)} seeds: coverage of 95 % intervals ({', '.join(CHECKED)}; all)"]
+    for est, z in z_scores(rows).items():
+        cover = np.mean(np.abs(z) <= Z95, axis=0)
+        lines.append(
+            f"  {est:13s} " + " ".join(f"{c:5.2f}" for c in cover) + f"  all {np.mean(cover):.3f}"
+        )
+    ratio = np.array([[r[n][4] / r[n][1] for n in CHECKED] for r in rows])
+    lines.append("  reported/HAC std, median " + " ".join(f"{x:5.2f}" for x in np.median(ratio, 0)))
+    return "\n".join(lines)
+
+
+def test_reported_intervals_widen_where_the_model_is_not_exact():
+    """One independent seed (fast): the reported std is at least the HAC's, wider where the
+    data's integrator is not diffsim's, and covers at least 3 of the 5 truths: at the target
+    coverage 0.85 a correct method fails this 2.7 % of the time (binomial, 5 cases)."""
+    row = fit_intervals(independent(0))
+    truth = dict(TRUTH, gravity=SWING_GRAVITY)
+    assert all(row[n][4] >= row[n][1] * (1 - 1e-9) for n in CHECKED)
+    assert np.median([row[n][4] / row[n][1] for n in CHECKED]) > 1.5
+    covered = sum(abs(row[n][0] - truth[n]) <= Z95 * row[n][4] for n in CHECKED)
+    assert covered >= 3, row
+
+
+def _sweep(make):
+    rows = [fit_intervals(make(seed)) for seed in range(SEEDS)]
+    print("\n" + table(make.__name__, rows))
+    return rows
+
+
+@pytest.mark.slow
+def test_coverage_on_own_integrator_data_20_seeds():
+    rows = _sweep(own)
+    z = z_scores(rows)["reported"]
+    low, _ = coverage_bounds(0.95, z.size)
+    assert np.mean(np.abs(z) <= Z95) >= min(0.85, low)
+    ratio = np.array([[r[n][4] / r[n][1] for n in CHECKED] for r in rows])
+    assert np.all(np.median(ratio, 0) <= 3.1)  # at most 3x today's (HAC) where exact
+
+
+@pytest.mark.slow
+def test_coverage_on_independent_integrator_data_20_seeds():
+    z = z_scores(_sweep(independent))["reported"]
+    assert np.mean(np.abs(z) <= Z95) >= 0.85
 
 
 if __name__ == "__main__":
-    import sys
-
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    which = sys.argv[1]
-    seeds = range(int(sys.argv[2]))
+    which, seeds = sys.argv[1], int(sys.argv[2])
     started = time.perf_counter()
-    rows, z = sweep(independent if which == "independent" else own, seeds)
-    print(which, f"{time.perf_counter() - started:.0f} s")
-    for est, zz in z.items():
-        cov = np.mean(np.abs(zz) <= Z95, axis=0)
-        print(f"{est:13s} coverage", dict(zip(CHECKED, np.round(cov, 2))), "all", np.mean(cov))
-        print(f"{'':13s} max|z|", dict(zip(CHECKED, np.round(np.abs(zz).max(0), 1))))
-    import json
-
-    with open(f"/tmp/tp/rows_{which}.json", "w") as f:
-        json.dump(rows, f)
-    ratio = np.array([[r[n][2] / r[n][1] for n in CHECKED] for r in rows])
-    print("jackknife/hac std ratio median", dict(zip(CHECKED, np.round(np.median(ratio, 0), 2))))
-    truth = dict(TRUTH, gravity=SWING_GRAVITY)
-    err = np.array([[r[n][0] / truth[n] - 1 for n in CHECKED] for r in rows])
-    print("mean error %", dict(zip(CHECKED, np.round(100 * err.mean(0), 3))))
+    rows = [fit_intervals((own if which == "own" else independent)(s)) for s in range(seeds)]
+    print(table(which, rows), f"\n  ({time.perf_counter() - started:.0f} s)")
+    if len(sys.argv) > 3:
+        with open(sys.argv[3], "w") as f:
+            json.dump(rows, f)

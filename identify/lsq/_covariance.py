@@ -123,3 +123,17 @@ def segment_jackknife(hessian: np.ndarray, blocks, free: int) -> tuple[np.ndarra
     centred = d - d.mean(axis=0)
     cov = (g - 1) / g * centred.T @ centred
     return 0.5 * (cov + cov.T), g
+
+
+def widened(hac: np.ndarray, jackknife: np.ndarray) -> np.ndarray:
+    """The HAC covariance with each variance raised to the jackknife's where that is larger,
+    its correlations kept: S HAC S, S = diag(max(1, sqrt(jackknife_ii / hac_ii))) (positive
+    semi-definite as the HAC is). Measured (tests/test_interval_coverage.py, 20 seeds): where the
+    model is exact the HAC's 95 % intervals cover 95 % and the jackknife's are 1.2-3x wider
+    (100 %); on an independent Karnopp integrator's data the HAC covers 20 %, the jackknife
+    more (benchmarks/RESULTS.md)."""
+    a, b = np.diag(hac), np.diag(jackknife)
+    ok = np.isfinite(b) & (a > 0)
+    factor = np.ones_like(a)
+    factor[ok] = np.sqrt(np.maximum(b[ok] / a[ok], 1.0))
+    return hac * np.outer(factor, factor)
