@@ -27,7 +27,7 @@ from diffsim import InputError
 from diffsim._units import parameter_unit, role_unit
 from diffsim.documents.posterior import samples_path, write_samples
 
-from . import _mcmc, _posterior_predictive, _priors
+from . import _mcmc, _posterior_checks, _posterior_predictive, _priors
 from ._log_posterior import (
     FitProblem,
     LogPosterior,
@@ -192,6 +192,7 @@ def sample_problem(
         progress=progress,
         say=say,
     )
+    chain = _posterior_checks.checked(start, chain, std or {})
     return _posterior_of(start, chain, problem, trial_names, predictive_draws)
 
 
@@ -253,7 +254,8 @@ def prepare(
         nuisance = "sample" if m <= MAX_SAMPLED_NUISANCE else "profile"
     sample = nuisance == "sample"
     prior_ = _priors.prior([specs[n] for n in names])
-    full = log_posterior(param, residuals, prior_, likelihood, m)
+    gap_scale = np.exp(u)  # the fit's weight of the continuity gaps relative to the data
+    full = log_posterior(param, residuals, prior_, likelihood, m, gap_scale=gap_scale)
     theta_full = np.concatenate([x, u])
     profile = nuisance_profile(full, theta_full) if nuisance == "profile" and m else None
     adjust = None
@@ -272,6 +274,7 @@ def prepare(
         profile=profile,
         anchor=x[:k],
         adjust=adjust,
+        gap_scale=gap_scale,
     )
     theta = np.concatenate([x if sample else x[:k], u])
     dims = theta.size

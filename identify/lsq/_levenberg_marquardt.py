@@ -150,7 +150,8 @@ class BlockLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
             jnp.where(take, 2.0, 2 * s.nu),
             s.steps + 1,
             s.accepted + jnp.where(take & ~first, 1, 0),
-            ~first & ((take & (small | flat)) | (~take & small & (predicted <= self.rtol * s.cost))),
+            ~first
+            & ((take & (small | flat)) | (~take & small & (predicted <= self.rtol * s.cost))),
         )
         return pick(y + dx, y), state, None
 
