@@ -142,7 +142,7 @@ def main():
                     f"{best:8.3f} s  {rate:.3e} joint-steps/s  (compile {compile_s:.1f} s)",
                     flush=True,
                 )
-    for size in map(int, args.mjx_batches.split(",")):
+    for size in (int(b) for b in args.mjx_batches.split(",") if b):  # "" skips MJX
         run, data = mjx_runner(size, args.mjx_steps)
         best, compile_s = timed(run, data)
         rate = size * args.mjx_steps / best
