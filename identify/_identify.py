@@ -41,11 +41,12 @@ from . import _metrics, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._parameters import Parameterisation, check_physical, parameterise, physical_names
+from ._release import released
 from ._traces import fit_trace, response_trace
 from .bayes._log_posterior import FitProblem
 from .initial._equation_error import default_cutoff, equation_error, speed_noise
 from .initial._frequency_response import fit_first_order, frequency_response
-from .lsq import _bootstrap, _covariance, _multistart
+from .lsq import _bootstrap, _covariance, _heterogeneity, _multistart
 from .lsq._output_error import (
     Layout,
     OutputErrorFit,
@@ -85,6 +86,10 @@ class ModelFit:
     # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
     covariance_robust: np.ndarray | None = None
     uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
+    # The delete-one-segment jackknife (`_covariance.segment_jackknife`) and the HAC alone,
+    # physical units; covariance_robust is the HAC widened to the jackknife (`widened`).
+    covariance_jackknife: np.ndarray | None = None
+    covariance_hac: np.ndarray | None = None
     # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
     x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.
@@ -196,15 +201,27 @@ def identify(
     if not jnp.zeros(()).dtype == jnp.float64:
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
-        raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+        raise InputError(
+            f"bootstrap {bootstrap!r}: give a whole number of refits >= 0", parameter="bootstrap"
+        )
     if bootstrap == 1:
-        raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+        raise InputError(
+            "bootstrap 1: a spread needs at least 2 refits (100s are usual)", parameter="bootstrap"
+        )
     if bootstrap_block is not None and not bootstrap_block > 0:
-        raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
+        raise InputError(
+            f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s",
+            parameter="bootstrap_block",
+        )
     if delay and bootstrap:
-        raise InputError("--bootstrap with --delay: the bootstrap does not resample delays yet")
+        raise InputError(
+            "bootstrap with delay: the bootstrap does not resample delays yet",
+            parameter=("bootstrap", "delay"),
+        )
     if friction not in MODELS + ("auto",):
-        raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
+        raise InputError(
+            f"friction {friction!r} is not one of {MODELS + ('auto',)}", parameter="friction"
+        )
     check_physical(dict(fix or {}), dict(bounds or {}))
     if not trials:
         raise InputError("no trials to fit")
@@ -213,6 +230,9 @@ def identify(
     if window is not None:
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
+    else:  # a free swing from its release on (what is cut is said in its notes)
+        data = [released(t) for t in data]
+        held_out = [released(t) for t in held_out]
     joint = check_joint(data + held_out)
     options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts, delay)
     notes = _notes(data, fix or {})
@@ -229,6 +249,10 @@ def identify(
             model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
         )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    # What was done to the recorded trials (resampled, cut at a release) or left unused.
+    trial_notes = [n for t in data + held_out for n in t.notes]
+    chosen = dataclasses.replace(chosen, warnings=[*trial_notes, *chosen.warnings])
+    fits[chosen.friction] = chosen
     if bootstrap:
         if bootstrap_block is None:
             blocks = [max(1, b) for b in chosen.uncertainty["bandwidth"].values()]
@@ -347,7 +371,10 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
                 delay=bool(
-                    options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0
+                    options.delay
+                    and t.torque is not None
+                    and not t.closed_loop
+                    and np.ptp(t.torque) > 0
                 ),
             )
         )
@@ -445,17 +472,23 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
     d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
     to_physical = np.outer(d, d)
     plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
-    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    hac, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    jackknife, segments = _covariance.segment_jackknife(fit.hessian, fit.blocks, k)
+    robust = _covariance.widened(hac, jackknife)
     safe = np.where(d != 0, d, 1.0)
     method = {
-        "estimator": "hac",
+        "estimator": "hac+segment_jackknife",
         "std": "covariance_robust",
         "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
-        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
-        "bandwidth from Sokal's automatic window of the influence series",
+        "covariance_robust": "HAC sandwich H^-1 Omega H^-1 (Parzen kernel, per-trial "
+        "bandwidth from Sokal's automatic window of the influence series), each parameter's "
+        "variance raised to the delete-one-segment jackknife's where that is larger, the HAC "
+        "correlations kept (tests/test_interval_coverage.py measures why)",
         "bandwidth": dict(zip(names, lags, strict=True)),
+        "jackknife_segments": segments,
     }
-    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
+    fisher = fit.hessian[:k, :k] / np.outer(safe, safe)
+    return plain, robust * to_physical, fisher, method, (jackknife * to_physical, hac * to_physical)
 
 
 def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
@@ -463,7 +496,9 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     values = param.values(shared)
     n_data = sum(len(t) for t in data)
     n_total = int(fit.x.size)
-    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
+    plain, cov, fisher, method, jackknife = _covariances(
+        fit, param, n_data - n_total, [t.name for t in data]
+    )
     std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
     denominator = np.where(std_free > 0, std_free, 1.0)
     correlation = cov / np.outer(denominator, denominator)
@@ -480,6 +515,8 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
     for r in trials:
         r.pop("_errors")
     warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
+    names = [t.name for t in data]
+    warnings += _heterogeneity.check(fit.hessian, fit.blocks, param, np.asarray(fit.x), names)
     if "stribeck_velocity" in param.free:
         i = param.free.index("stribeck_velocity")
         if std_free[i] > 0.5 * values["stribeck_velocity"]:
@@ -506,6 +543,8 @@ def _summarise(model, param, problems, layout, fit, data, start, fixed) -> Model
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
         covariance_robust=cov,
         uncertainty=method,
+        covariance_jackknife=jackknife[0],
+        covariance_hac=jackknife[1],
     )  # fmt: skip
 
 
@@ -522,6 +561,7 @@ def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dic
         "samples": len(t),
         "segments": problem.segments,
         "gravity": t.gravity,
+        "start": t.start,
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
         "position_offset": offset,

@@ -63,8 +63,8 @@ class SampledLoop(eqx.Module):
         extra = delay / sample_period
         if delay < 0 or abs(extra - round(extra)) > 1e-6:
             raise diffsim.InputError(
-                f"parameter 'delay': {delay} s is not a whole number of sample periods "
-                f"({sample_period} s)"
+                f"delay {delay} s is not a whole number of sample periods ({sample_period} s)",
+                parameter="delay",
             )
         return cls(
             jnp.asarray(joint.total_inertia),

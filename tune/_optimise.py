@@ -166,7 +166,7 @@ def tune(
     period = task.inputs.sample_period
     if structure == "admittance" and task.kind != "impedance":
         raise diffsim.InputError(
-            "parameter 'structure': the admittance controller is tuned for the impedance task only"
+            "the admittance controller is tuned for task 'impedance' only", parameter="task"
         )
     joints, damping = _joints_and_damping(joint, samples, names, constraints.fraction)
     margin = (

@@ -27,7 +27,7 @@ from diffsim import InputError
 from diffsim._units import parameter_unit, role_unit
 from diffsim.documents.posterior import samples_path, write_samples
 
-from . import _mcmc, _posterior_predictive, _priors
+from . import _mcmc, _posterior_checks, _posterior_predictive, _priors
 from ._log_posterior import (
     FitProblem,
     LogPosterior,
@@ -192,6 +192,7 @@ def sample_problem(
         progress=progress,
         say=say,
     )
+    chain = _posterior_checks.checked(start, chain, std or {})
     return _posterior_of(start, chain, problem, trial_names, predictive_draws)
 
 
@@ -253,7 +254,8 @@ def prepare(
         nuisance = "sample" if m <= MAX_SAMPLED_NUISANCE else "profile"
     sample = nuisance == "sample"
     prior_ = _priors.prior([specs[n] for n in names])
-    full = log_posterior(param, residuals, prior_, likelihood, m)
+    gap_scale = np.exp(u)  # the fit's weight of the continuity gaps relative to the data
+    full = log_posterior(param, residuals, prior_, likelihood, m, gap_scale=gap_scale)
     theta_full = np.concatenate([x, u])
     profile = nuisance_profile(full, theta_full) if nuisance == "profile" and m else None
     adjust = None
@@ -272,12 +274,16 @@ def prepare(
         profile=profile,
         anchor=x[:k],
         adjust=adjust,
+        gap_scale=gap_scale,
     )
     theta = np.concatenate([x if sample else x[:k], u])
     dims = theta.size
     walkers = walkers or 2 * max(16, dims + 1)
     if walkers < 2 * dims or walkers % 2:
-        raise InputError(f"--walkers {walkers} must be even and at least 2 x {dims} dimensions")
+        raise InputError(
+            f"walkers {walkers} must be even and at least 2 x {dims} dimensions",
+            parameter="walkers",
+        )
     log_prob = _mcmc.sharded_log_prob(posterior, walkers // 2)  # walkers over the devices
     rng = np.random.default_rng(seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)
@@ -434,11 +440,15 @@ def mcmc_request(
         try:
             steps = int(text)
         except ValueError:
-            raise InputError(f"--steps {steps!r} is not a whole number or 'auto'") from None
+            raise InputError(
+                f"steps {steps!r} is not a whole number or 'auto'", parameter="steps"
+            ) from None
         if steps < 1:
-            raise InputError(f"--steps {steps} must be at least 1")
+            raise InputError(f"steps {steps} must be at least 1", parameter="steps")
     if walkers is not None and (walkers < 2 or walkers % 2):
-        raise InputError(f"--walkers {walkers} must be an even number of at least 2")
+        raise InputError(
+            f"walkers {walkers} must be an even number of at least 2", parameter="walkers"
+        )
     request = McmcRequest(
         Path(output),
         walkers,
@@ -451,7 +461,9 @@ def mcmc_request(
     if request.priors is not None:
         _priors.read_priors(request.priors)  # a bad file fails now, not after the fit
     if request.resume and not request.checkpoint.exists():
-        raise InputError("--resume: no checkpoint to continue", path=request.checkpoint)
+        raise InputError(
+            "resume: no checkpoint to continue", path=request.checkpoint, parameter="resume"
+        )
     check_writable(request.samples, force=force)
     return request
 

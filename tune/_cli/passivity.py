@@ -86,12 +86,9 @@ def run(args: argparse.Namespace) -> int:
     from tune import SampledLoop, regions_figure
     from tune._check import check_gains
 
-    try:
-        loop = SampledLoop.from_joint(
-            model.joint, 1.0 / rate, delay=args.delay, human_damping=args.human_damping
-        )
-    except InputError as e:  # the library names the parameter; the user typed the flag
-        raise InputError(str(e).replace("parameter 'delay':", f"--delay {args.delay}:")) from None
+    loop = SampledLoop.from_joint(
+        model.joint, 1.0 / rate, delay=args.delay, human_damping=args.human_damping
+    )
     answer = check_gains(
         model.joint,
         1.0 / rate,
