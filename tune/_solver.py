@@ -4,7 +4,7 @@ minimise f(x) subject to g(x) <= 0 and x in X (projection in closed form) by min
 
     L(x; lambda, mu) = f(x) + sum_i (max(0, lambda_i + mu g_i(x))^2 - lambda_i^2) / (2 mu)
 
-over X with projected-gradient steps and backtracking; every `inner_maxiter` iterations, or when the inner
+over X with FISTA and backtracking; every `inner_maxiter` iterations, or when the inner
 residual falls below the tolerance, the multipliers are updated, lambda <- max(0, lambda +
 mu g), and mu grows tenfold if the largest violation did not fall by a factor four. The
 loop stops when the point is feasible (every g_i <= 0) and stationary (the projected-gradient
@@ -77,9 +77,8 @@ def _solver(problem: Problem, static: Static, tol: float):
         fun=functools.partial(_lagrangian, problem=problem, static=static),
         projection=lambda x, _: project_halfspace_box(x, problem.a, problem.c, *problem.bounds),
         tol=tol,
-        # Plain steps with backtracking: monotone on each Lagrangian, and the residual jaxopt
-        # reports is the iterate's own (FISTA's is the extrapolated point's).
-        acceleration=False,
+        # FISTA: its own residual is the extrapolated point's, so the multiplier update
+        # checks KKT at the iterate itself (`_step`).
     )
 
 
@@ -117,7 +116,7 @@ def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxi
         slow = v > jnp.maximum(0.25 * carry.violation, 0.0)
         mu = jnp.where(slow & (v > 0), jnp.minimum(GROWTH * carry.mu, MU_MAX), carry.mu)
         better = v < carry.best_violation
-        # A new Lagrangian: a fresh step size (not at the final point: keep its residual).
+        # A new Lagrangian: restart FISTA's momentum (not at the final point).
         fresh = solver.init_state(x, None, lam, mu)
         new_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, fresh)
         new_state = new_state._replace(iter_num=state.iter_num)
