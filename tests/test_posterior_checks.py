@@ -97,7 +97,6 @@ SWING = {
 def mismatched_swing():
     """The least-squares fit of a quantised Stribeck swing with the Coulomb model: residuals
     30 times the sensor noise (model error), so the continuity gaps' weight matters."""
-    from diffsim._model import Sensor
 
     import diffsim
     import identify
@@ -110,7 +109,7 @@ def mismatched_swing():
             "parameters": {n: {"value": v} for n, v in SWING.items()},
         }
     )
-    model = dataclasses.replace(model, sensor=Sensor.encoder(360448))
+    model = dataclasses.replace(model, sensor=diffsim.Sensor.encoder(360448))
     trials = diffsim.synthetic_recording(
         model,
         ["free_swing"],
