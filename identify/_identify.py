@@ -41,6 +41,7 @@ from . import _metrics, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._parameters import Parameterisation, check_physical, parameterise, physical_names
+from ._release import released
 from ._traces import fit_trace, response_trace
 from .bayes._log_posterior import FitProblem
 from .initial._equation_error import default_cutoff, equation_error, speed_noise
@@ -200,15 +201,27 @@ def identify(
     if not jnp.zeros(()).dtype == jnp.float64:
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
-        raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+        raise InputError(
+            f"bootstrap {bootstrap!r}: give a whole number of refits >= 0", parameter="bootstrap"
+        )
     if bootstrap == 1:
-        raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+        raise InputError(
+            "bootstrap 1: a spread needs at least 2 refits (100s are usual)", parameter="bootstrap"
+        )
     if bootstrap_block is not None and not bootstrap_block > 0:
-        raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
+        raise InputError(
+            f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s",
+            parameter="bootstrap_block",
+        )
     if delay and bootstrap:
-        raise InputError("--bootstrap with --delay: the bootstrap does not resample delays yet")
+        raise InputError(
+            "bootstrap with delay: the bootstrap does not resample delays yet",
+            parameter=("bootstrap", "delay"),
+        )
     if friction not in MODELS + ("auto",):
-        raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
+        raise InputError(
+            f"friction {friction!r} is not one of {MODELS + ('auto',)}", parameter="friction"
+        )
     check_physical(dict(fix or {}), dict(bounds or {}))
     if not trials:
         raise InputError("no trials to fit")
@@ -217,6 +230,9 @@ def identify(
     if window is not None:
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
+    else:  # a free swing from its release on (what is cut is said in its notes)
+        data = [released(t) for t in data]
+        held_out = [released(t) for t in held_out]
     joint = check_joint(data + held_out)
     options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts, delay)
     notes = _notes(data, fix or {})
@@ -233,6 +249,10 @@ def identify(
             model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
         )
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    # What was done to the recorded trials (resampled, cut at a release) or left unused.
+    trial_notes = [n for t in data + held_out for n in t.notes]
+    chosen = dataclasses.replace(chosen, warnings=[*trial_notes, *chosen.warnings])
+    fits[chosen.friction] = chosen
     if bootstrap:
         if bootstrap_block is None:
             blocks = [max(1, b) for b in chosen.uncertainty["bandwidth"].values()]
@@ -351,7 +371,10 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
                 delay=bool(
-                    options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0
+                    options.delay
+                    and t.torque is not None
+                    and not t.closed_loop
+                    and np.ptp(t.torque) > 0
                 ),
             )
         )
@@ -538,6 +561,7 @@ def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dic
         "samples": len(t),
         "segments": problem.segments,
         "gravity": t.gravity,
+        "start": t.start,
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
         "position_offset": offset,
