@@ -1,7 +1,7 @@
 """Effective samples per second of the posterior of a 20 s chirp plus a free swing.
 
-Side by side, in one run, on the same posterior (the log-posterior of `identify._log_posterior`
-of a Coulomb-friction joint with gravity, identified from synthetic data):
+Side by side, in one run, on the same posterior (the log-posterior of
+`identify.bayes._log_posterior` of a Coulomb-friction joint with gravity, identified from synthetic data):
 
 1. emcee, the vectorized JAX log-posterior: all walkers of a move in one jitted `vmap` call;
 2. emcee, a numpy-loop log-posterior of the same model: one walker per call, a Python loop over

@@ -1,4 +1,4 @@
-"""The residual bootstrap (`identify._bootstrap`): the block resampler keeps the residuals'
+"""The residual bootstrap (`identify.lsq._bootstrap`): the block resampler keeps the residuals'
 autocorrelation, and on a smooth fit (viscous friction, white noise) the bootstrap spread
 equals the Gauss-Newton one within its sampling error, with no bias; end to end through
 `diffsim identify --bootstrap`."""

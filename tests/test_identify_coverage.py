@@ -4,8 +4,8 @@
 The sweep is `slow` (a few minutes on two cores); the fast test checks what makes it pass:
 the cost has no washboard of local minima about the truth (the integrator locates friction
 reversals within a step, `diffsim._integrator`), so one Levenberg-Marquardt run ends where a
-run started at the truth ends, and the intervals reported (HAC, `identify._covariance`)
-describe its scatter. The restarts along `stribeck_velocity` (`identify._multistart`) stay as
+run started at the truth ends, and the intervals reported (HAC, `identify.lsq._covariance`)
+describe its scatter. The restarts along `stribeck_velocity` (`identify.lsq._multistart`) stay as
 a guard for costs that do have neighbouring minima; the first test checks their move.
 """
 

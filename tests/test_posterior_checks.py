@@ -97,10 +97,9 @@ SWING = {
 def mismatched_swing():
     """The least-squares fit of a quantised Stribeck swing with the Coulomb model: residuals
     30 times the sensor noise (model error), so the continuity gaps' weight matters."""
-    from diffsim._model import Sensor
-
     import diffsim
     import identify
+    from diffsim._sensor import Sensor
 
     model = diffsim.parse_model(
         {

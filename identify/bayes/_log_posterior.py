@@ -30,7 +30,7 @@ were weighed as if the residuals were at the sensor noise: with residuals 30 tim
 (model error), the continuity term outweighed the data 250 to 1 and the chain left the optimum
 for parameters that join the segments at the cost of fitting nothing (issue 14). They bring no
 log s term: they are not observations, so the noise scale is the data's. The prior is of the
-physical values (`identify._priors`); the Jacobian terms make it one in theta.
+physical values (`identify.bayes._priors`); the Jacobian terms make it one in theta.
 
 Autocorrelated residuals (model error, encoder quantisation) make the white-noise likelihood
 far too sharp. With `adjust` = C the likelihood is evaluated at x* + C (x - x*) (Ribatet,

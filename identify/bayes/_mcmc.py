@@ -2,7 +2,7 @@
 
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
-`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
+`identify.bayes._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
 The moves are a differential-evolution mixture (emcee's DEMove 0.8, a snooker move 0.2, as
 emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
@@ -172,7 +172,7 @@ def sharded_log_prob(
 @dataclasses.dataclass(frozen=True)
 class _Sharded:
     """A log-posterior whose `batched` places the walker axis on the mesh first: a wrapper,
-    so `identify._log_posterior` stays device-agnostic."""
+    so `identify.bayes._log_posterior` stays device-agnostic."""
 
     posterior: LogPosterior
     mesh: Mesh
@@ -324,10 +324,7 @@ def run_chain(
         except KeyboardInterrupt:
             if path is not None and sampler.iteration:
                 write_checkpoint(path, sampler.backend, names, seed)
-                say(
-                    f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with resume"
-                )
+                say(f"interrupted: {sampler.iteration} steps saved to {path}; continue with resume")
             raise
     if path is not None:
         write_checkpoint(path, sampler.backend, names, seed)

@@ -1,8 +1,8 @@
 """sample_posterior(fit) -> Posterior: MCMC from the least-squares optimum, and its outputs.
 
 The chain starts at the output-error optimum of `identify` (walkers drawn from the
-Gauss-Newton approximation about it), samples the log-posterior of `identify._log_posterior`
-with emcee (`identify._mcmc`), and is summarised in physical units:
+Gauss-Newton approximation about it), samples the log-posterior of `identify.bayes._log_posterior`
+with emcee (`identify.bayes._mcmc`), and is summarised in physical units:
 
 - MODEL.json: `parameters[name]["posterior"] = {mean, std, q05, q50, q95}` beside the
   least-squares values, and a top-level "mcmc" key with the diagnostics, the priors, the
@@ -158,7 +158,7 @@ def sample_problem(
         problem: the optimum and layout the least-squares fit kept (`ModelFit.problem`).
         trial_names: the name of each trial (channel) of the problem, in order.
         std: least-squares standard deviations (they size the default priors).
-        priors: a PRIORS.toml (`identify._priors`) overriding the defaults.
+        priors: a PRIORS.toml (`identify.bayes._priors`) overriding the defaults.
         walkers: ensemble size (default max(32, 2 x dimensions + 2), even).
         steps: chain length, counting a resumed part, or "auto" (until 50 tau).
         seed: for the walkers' start and emcee's moves.

@@ -1,7 +1,7 @@
 """What a finished chain must say of itself before its numbers are reported (issue 14).
 
-The posterior samples the same cost the least-squares fit minimised (`identify._log_posterior`),
-so two invariants hold for a sampler that did its job, and both are checked on every run (a few
+The posterior samples the same cost the least-squares fit minimised
+(`identify.bayes._log_posterior`), so two invariants hold for a sampler that did its job, and both are checked on every run (a few
 array operations on the kept samples):
 
 1. The best log-posterior among the kept samples (burn-in discarded) is not below the one at the

@@ -40,7 +40,7 @@ A PRIORS.toml replaces any of them and chooses the noise distribution:
 
 Distributions and their keys: uniform (low, high), log-uniform (low, high), normal (mean, std),
 log-normal (median, sigma), half-normal (std). Densities are of the physical value; the sampler
-adds the Jacobian of its unconstrained coordinates (`identify._log_posterior`).
+adds the Jacobian of its unconstrained coordinates (`identify.bayes._log_posterior`).
 """
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ class PriorSpec:
 @dataclasses.dataclass(frozen=True)
 class Likelihood:
     """The noise distribution of the standardised residuals: gaussian or student-t (dof), and
-    whether they are taken as white or as autocorrelated (`identify._log_posterior`)."""
+    whether they are taken as white or as autocorrelated (`identify.bayes._log_posterior`)."""
 
     noise: str = "gaussian"
     dof: float = 5.0
