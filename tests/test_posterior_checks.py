@@ -97,7 +97,6 @@ SWING = {
 def mismatched_swing():
     """The least-squares fit of a quantised Stribeck swing with the Coulomb model: residuals
     30 times the sensor noise (model error), so the continuity gaps' weight matters."""
-
     import diffsim
     import identify
 
