@@ -14,7 +14,7 @@ Every engine starts from the same guess, every parameter `--start-factor` (2) ti
 (offset and gravity_angle, true 0, start at 0), on the same trials, in one process:
 
 - diffsim: `identify.identify(..., friction="stribeck")`, its equation-error initialiser
-  replaced by that start (`_identify._start_values` patched for the call), so the
+  replaced by that start (`identify(..., start=...)`), so the
   Levenberg-Marquardt output-error fit (multiple shooting, 0.5 s segments) starts 2x off.
   First call = compile included; second call = compile excluded. A third call from its own
   equation-error start, and the CLI end to end in a fresh process (`diffsim identify a.mcap
@@ -41,7 +41,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from unittest import mock
 
 import jax
 
@@ -56,7 +55,7 @@ import identify  # noqa: E402
 from diffsim._cli.identify import single_threaded_blas  # noqa: E402
 from diffsim._model import Model  # noqa: E402
 from diffsim._synthetic import synthetic_recording  # noqa: E402
-from identify import _identify, _output_error, trial_data  # noqa: E402
+from identify import _output_error, trial_data  # noqa: E402
 
 TRUTH = dict(
     inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05, offset=0.0,
@@ -109,13 +108,10 @@ def run_diffsim(trials, start, substeps) -> tuple[identify.IdentifyResult, float
     cpu = time.process_time()
     began = time.perf_counter()
     listener = lambda *_: stamps.append(time.perf_counter() - began)  # noqa: E731
-    patch = (
-        mock.patch.object(_identify, "_start_values", lambda *a, **k: dict(start))
-        if start is not None
-        else mock.patch.object(_identify, "_FTOL", _identify._FTOL)  # no change
-    )
-    with patch, _output_error.listening(listener):
-        result = identify.identify(trials, friction="stribeck", substeps=substeps)
+    with _output_error.listening(listener):
+        result = identify.identify(
+            trials, friction="stribeck", start=start, options=identify.FitOptions(substeps=substeps)
+        )
     wall = time.perf_counter() - began
     CPU.append(time.process_time() - cpu)
     return result, wall, stamps

@@ -48,6 +48,7 @@ _EXPORTS = {
     "torque_chirp": "._trials",
     "synthetic_recording": "._synthetic",
     "replay_recording": "._synthetic",
+    "replay_trial": "._synthetic",
     "simulate_batch": "._batch",
     "batch_mesh": "._batch",
     "controllers": ".controllers",

@@ -124,6 +124,15 @@ def synthetic_recording(
     return Recording(tuple(trials), {"source": "diffsim simulate"})
 
 
+def replay_trial(
+    joint, controller: AbstractController, inputs: TrialInputs, *, substeps: int = 10
+) -> Trajectory:
+    """One simulation over a whole trial from its inputs and initial state (`inputs`), under
+    `controller`, no sensor noise: what `replay_recording` runs for each trial, and what
+    `identify` runs from each trial's fitted initial state to judge the model (a free run)."""
+    return _simulate(joint, controller, inputs, substeps=substeps)
+
+
 def replay_recording(model: Model, recording: Recording, *, substeps: int = 10) -> Recording:
     """Re-simulate every trial from its recorded inputs and controller (the recording's own,
     else the model's, else open-loop playback); no sensor noise.
@@ -138,7 +147,7 @@ def replay_recording(model: Model, recording: Recording, *, substeps: int = 10) 
         controller = _trials.controller_from_trial(trial)
         if isinstance(controller, Playback) and model.controller is not None:
             controller = model.controller
-        trajectory = _simulate(model.joint, controller, inputs, substeps=substeps)
+        trajectory = replay_trial(model.joint, controller, inputs, substeps=substeps)
         check_finite(trajectory, model.joint, where=trial.name)
         measured = np.asarray(trial["position"])
         error = float(

@@ -23,6 +23,7 @@ from ._identify import identify as identify
 from ._metrics import fit_metrics as fit_metrics
 from ._metrics import fit_percent as fit_percent
 from ._metrics import ljung_box as ljung_box
+from ._options import FitOptions as FitOptions
 from ._posterior import Posterior as Posterior
 from ._posterior import posterior_document as posterior_document
 from ._posterior import sample_posterior as sample_posterior

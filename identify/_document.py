@@ -11,7 +11,7 @@ from diffsim._files import jsonable
 from diffsim._model import VERSION
 from diffsim._units import parameter_unit
 
-from ._identify import IdentifyResult
+from ._result import IdentifyResult
 
 Z95 = 1.959963984540054  # the normal 97.5 % quantile: ci95 = value +- Z95 std
 
@@ -49,6 +49,7 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         "optimiser": fit.optimiser,
         "equation_error_start": fit.start,
         "criteria": {m: f.criteria for m, f in result.fits.items()},
+        "adequacy": fit.adequacy,
         "warnings": fit.warnings,
         "notes": result.notes,
         "wall_time": result.wall_time,

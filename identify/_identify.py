@@ -2,20 +2,26 @@
 
 The pipeline, per friction model:
 
-1. equation error (IDIM-LS, `_equation_error`) on all trials gives the starting values;
+1. equation error (IDIM-LS, `_equation_error`) on all trials gives the starting values, over
+   which a user's guesses (`start=`) go (`_starts`);
 2. output error (`_output_error`) refines them by Levenberg-Marquardt on the simulated
    positions of all trials at once, with per-trial nuisance terms (initial states, segment
-   states for multiple shooting, sensor offsets, optional input delays); a Stribeck fit is
-   restarted along `stribeck_velocity` until no restart lowers the cost (`_multistart`, a
-   safety net against neighbouring local minima: since the integrator locates friction
-   reversals they are rare), and under `friction="auto"` also started from the Coulomb optimum;
+   states for multiple shooting, sensor offsets, optional input delays); with
+   `FitOptions.multistart` also from a space-filling set of starts in one batched solve; a
+   model that nests a simpler one fitted before it (Stribeck > Coulomb > viscous, under
+   `friction="auto"`) also from that one's optimum, so it never ends with a higher cost; a
+   Stribeck fit is restarted along `stribeck_velocity` until no restart lowers the cost
+   (`_multistart`). A simulation that diverges at the start or at the optimum is an error;
 3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
    physical units by the chain rule of the transforms, gives standard deviations, 95 %
-   intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it;
+   intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it
+   (`_summary`);
 4. with `friction="auto"` every model is fitted and the least BIC chosen (`_selection`);
 5. with `bootstrap=B`, the chosen model's intervals come from a residual bootstrap
    (`_bootstrap`: B synthetic data sets refitted by the same estimator), which holds where
-   the linearisation of step 3 does not (stick-slip fits); the covariances are kept.
+   the linearisation of step 3 does not (stick-slip fits); the covariances are kept;
+6. the chosen model's adequacy (`_adequacy`): a free run of every trial, fitted and
+   validation, and warnings naming the trials it does not describe.
 
 Chirps (open-loop trials with a torque) also get a frequency-response fit, reported alongside.
 `validate` trials are simulated with the identified parameters (only their initial states
@@ -25,115 +31,30 @@ fitted) and scored with the same metrics.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-import diffsim
 from diffsim import InputError, Trial
+from diffsim._model import terms_for
 
-from . import _bootstrap, _covariance, _metrics, _multistart, _selection
+from . import _adequacy, _bootstrap, _multistart, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
-from ._equation_error import default_cutoff, equation_error, speed_noise
 from ._frequency_response import fit_first_order, frequency_response
-from ._log_posterior import FitProblem
-from ._output_error import (
-    Layout,
-    OutputErrorFit,
-    TrialProblem,
-    fit_output_error,
-    predict,
-    split,
-    trial_problem,
-)
-from ._parameters import Parameterisation, check_physical, parameterise, physical_names
-from ._traces import fit_trace, response_trace
+from ._options import FitOptions
+from ._output_error import Layout, TrialProblem, fit_output_error, predict, split, trial_problem
+from ._parameters import check_physical, parameterise, physical_names
+from ._result import IdentifyResult as IdentifyResult
+from ._result import ModelFit as ModelFit
+from ._starts import NESTS, check_start, nested_start, start_values
+from ._summary import check_finite, summarise, trial_report
+from ._traces import response_trace
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none
-# A model that contains another (Stribeck is Coulomb at static = coulomb) also starts from
-# that one's optimum, when it was fitted first (--friction auto): it can then fit no worse.
-_NESTS = {"stribeck": "coulomb"}
-_DIP = 1.1  # static / coulomb of the nested start (at 1 stribeck_velocity would be inert)
-
-
-@dataclasses.dataclass(frozen=True)
-class ModelFit:
-    """One friction model fitted to the trials."""
-
-    friction: str
-    names: tuple[str, ...]  # free physical parameters
-    values: dict[str, float]  # every physical parameter the model uses (free and fixed)
-    std: dict[str, float]  # from covariance_robust
-    covariance: np.ndarray  # [free, free], physical units: Gauss-Newton sigma^2 (J^T J)^-1
-    correlation: np.ndarray  # of covariance_robust
-    fixed: dict[str, float]
-    start: dict[str, float]  # equation-error values the fit started from
-    trials: list[dict]
-    criteria: dict[str, float]
-    warnings: list[str]
-    optimiser: dict[str, Any]
-    # The optimum and its layout, where `identify.sample_posterior` starts its chain.
-    problem: FitProblem | None = dataclasses.field(default=None, repr=False, compare=False)
-    # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
-    covariance_robust: np.ndarray | None = None
-    uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
-    # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
-    x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
-    # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.
-    bootstrap: dict[str, dict] | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class IdentifyResult:
-    """What `identify` found; `result_document` turns it into MODEL.json."""
-
-    joint: str
-    chosen: ModelFit
-    fits: dict[str, ModelFit]
-    validation: list[dict]
-    frequency_response: dict[str, dict]
-    controller: dict | None
-    notes: list[str]
-    wall_time: float
-
-    @property
-    def friction(self) -> str:
-        return self.chosen.friction
-
-    @property
-    def values(self) -> dict[str, float]:
-        return self.chosen.values
-
-    @property
-    def std(self) -> dict[str, float]:
-        return self.chosen.std
-
-    @property
-    def warnings(self) -> list[str]:
-        return self.chosen.warnings
-
-    @property
-    def joint_model(self) -> diffsim.Joint:
-        """The identified `diffsim.Joint`."""
-        return diffsim.joint_from_parameters(self.values, friction=self.friction, kind=self.joint)
-
-
-@dataclasses.dataclass(frozen=True)
-class _Options:
-    substeps: int
-    segment_duration: float
-    cutoff: float | None
-    max_steps: int
-    tolerance: float
-    restarts: bool = True
-    delay: bool = False
 
 
 def identify(
@@ -142,19 +63,15 @@ def identify(
     friction: str,
     fix: Mapping[str, float] | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
+    start: Mapping[str, float] | None = None,
     validate: Sequence[Trial] = (),
-    progress: Callable[[str], None] | None = None,
-    substeps: int = 10,
-    segment_duration: float = 0.5,
-    cutoff: float | None = None,
-    max_steps: int = 200,
-    tolerance: float = 1e-2,
     window: tuple[float | None, float | None] | None = None,
-    restarts: bool = True,
-    bootstrap: int = 0,
-    seed: int = 0,
-    bootstrap_block: float | None = None,
     delay: bool = False,
+    options: FitOptions | None = None,
+    bootstrap: int = 0,
+    bootstrap_block: float | None = None,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
 ) -> IdentifyResult:
     """Identify one joint from one or more trials, jointly.
 
@@ -163,48 +80,37 @@ def identify(
         friction: "viscous", "coulomb", "stribeck", "lugre", or "auto" (least BIC).
         fix: parameters held at given values (SI units).
         bounds: (low, high) of parameters kept inside by a scaled logistic.
+        start: starting guesses (SI units) of free parameters, over the equation-error ones.
         validate: trials scored with the identified model, not fitted.
-        progress: called with a short description as each stage starts.
-        substeps: plant substeps per controller tick in the simulations.
-        segment_duration: multiple-shooting segment length [s] for open-loop trials (short
-            segments keep stick-slip from trapping the fit in a far local minimum).
-        cutoff: low-pass cutoff [Hz] of the equation-error filter (default 100 Hz).
-        max_steps: Levenberg-Marquardt iteration limit.
         window: (start, end) [s from each trial's first sample] of the samples fitted
             (validation trials too); None for either end keeps it.
-        tolerance: Levenberg-Marquardt stops when a step moves every parameter by less than
-            this many of its standard deviations (or lowers the cost by < 1e-6 of it).
-        restarts: restart the solver along `stribeck_velocity` until no restart lowers the
-            cost (`_multistart`, a guard against neighbouring local minima); False keeps the
-            first optimum.
+        delay: fit an input delay per open-loop trial with a recorded torque (the torque acts
+            `delay` [s] after its time stamp; within +-64 samples), reported per trial.
+        options: how the fit is solved (`FitOptions`: substeps, segments, iterations, starts;
+            None: the defaults).
         bootstrap: B > 0 replaces the chosen model's std and ci95 by those of a residual
             bootstrap of B refits (`_bootstrap`; 8 refits, with restarts, take about 4 fits'
             time) and reports its bias estimate; 0 keeps the HAC intervals.
-        seed: of the bootstrap's resampling.
         bootstrap_block: the bootstrap's block length [s]; None: each trial's HAC bandwidth.
-        delay: fit an input delay per open-loop trial with a recorded torque (the torque acts
-            `delay` [s] after its time stamp; within +-64 samples), reported per trial.
+        seed: of the bootstrap's resampling and of the multistart's Sobol set.
+        progress: called with a short description as each stage starts.
 
     Returns:
-        The chosen model, every fitted model, metrics and warnings.
+        The chosen model, every fitted model, metrics, adequacy and warnings (the library
+        prints nothing).
+
+    Raises:
+        InputError: options or trials that cannot be used (naming the parameter or trial).
+        SimulationError: a simulation diverged at the fit's start or optimum (time, values).
 
     Note: run with float64 enabled (`jax.config.update("jax_enable_x64", True)`).
     """
     started = time.perf_counter()
     say = progress or (lambda stage: None)
+    options = options or FitOptions()
     if not jnp.zeros(()).dtype == jnp.float64:
         raise RuntimeError('identify needs float64: jax.config.update("jax_enable_x64", True)')
-    if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
-        raise InputError(f"--bootstrap {bootstrap!r}: give a whole number of refits >= 0")
-    if bootstrap == 1:
-        raise InputError("--bootstrap 1: a spread needs at least 2 refits (100s are usual)")
-    if bootstrap_block is not None and not bootstrap_block > 0:
-        raise InputError(f"--bootstrap-block {bootstrap_block!r}: give a duration > 0 s")
-    if delay and bootstrap:
-        raise InputError("--bootstrap with --delay: the bootstrap does not resample delays yet")
-    if friction not in MODELS + ("auto",):
-        raise InputError(f"--friction {friction!r} is not one of {MODELS + ('auto',)}")
-    check_physical(dict(fix or {}), dict(bounds or {}))
+    _check(friction, fix, bounds, start, bootstrap, bootstrap_block, delay)
     if not trials:
         raise InputError("no trials to fit")
     data = [trial_data(t) for t in trials]
@@ -213,7 +119,6 @@ def identify(
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
     joint = check_joint(data + held_out)
-    options = _Options(substeps, segment_duration, cutoff, max_steps, tolerance, restarts, delay)
     notes = _notes(data, fix or {})
     response = {}
     for t in data:
@@ -221,12 +126,19 @@ def identify(
             say(f"frequency response of {t.name}")
             response[t.name] = _chirp_response(t)
     fits = {}
-    for model in MODELS if friction == "auto" else (friction,):
-        say(f"fitting {model} friction")
-        nested = fits.get(_NESTS.get(model, ""))
-        fits[model] = _fit_model(
-            model, data, joint, dict(fix or {}), dict(bounds or {}), options, nested=nested
+    setup = _Setup(joint, dict(fix or {}), dict(bounds or {}), dict(start or {}), options, delay,
+                   seed)  # fmt: skip
+    models = MODELS if friction == "auto" else (friction,)
+    known = {n for m in models for n in _names(m, data, joint)}
+    unknown = sorted(set(setup.start) - known)
+    if unknown:
+        raise InputError(
+            f"start {unknown[0]}: no parameter of the {friction} fit of these trials "
+            f"(they have: {', '.join(sorted(known))})"
         )
+    for model in models:
+        say(f"fitting {model} friction")
+        fits[model] = _fit_model(model, data, setup, nested=fits.get(NESTS.get(model, "")))
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
     if bootstrap:
         if bootstrap_block is None:
@@ -234,11 +146,13 @@ def identify(
         else:
             blocks = [max(1, round(bootstrap_block / t.sample_period)) for t in data]
         chosen = _bootstrapped(chosen, data, blocks, bootstrap, seed, options, say)
-        fits[chosen.friction] = chosen
     validation = []
     for t in held_out:
         say(f"validating on {t.name}")
-        validation.append(_validate(chosen, t, joint, options))
+        validation.append(_validate(chosen, t, setup))
+    say("free runs of the trials")
+    chosen, validation = _adequacy.assess(chosen, data, held_out, validation, options.substeps)
+    fits[chosen.friction] = chosen
     return IdentifyResult(
         joint=joint,
         chosen=chosen,
@@ -249,6 +163,35 @@ def identify(
         notes=notes,
         wall_time=time.perf_counter() - started,
     )
+
+
+def _check(friction, fix, bounds, start, bootstrap, bootstrap_block, delay) -> None:
+    """`InputError` naming the argument for what no fit can use (before any trial is read)."""
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
+        raise InputError(f"bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+    if bootstrap == 1:
+        raise InputError("bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+    if bootstrap_block is not None and not bootstrap_block > 0:
+        raise InputError(f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s")
+    if delay and bootstrap:
+        raise InputError("bootstrap with delay: the bootstrap does not resample delays yet")
+    if friction not in MODELS + ("auto",):
+        raise InputError(f"friction {friction!r} is not one of {MODELS + ('auto',)}")
+    check_physical(dict(fix or {}), dict(bounds or {}))
+    check_start(dict(start or {}), dict(fix or {}))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Setup:
+    """What every model's fit shares: the joint, the user's values and the options."""
+
+    joint: str
+    fix: dict
+    bounds: dict
+    start: dict
+    options: FitOptions
+    delay: bool
+    seed: int
 
 
 def _notes(data: Sequence[TrialData], fix: Mapping[str, float]) -> list[str]:
@@ -290,46 +233,7 @@ def _shared_controller(data: Sequence[TrialData]) -> dict | None:
 # -- one friction model --------------------------------------------------------------------------
 
 
-def _start_values(model, names, data, fixed, cutoff) -> dict[str, float]:
-    """Equation-error estimates, made physical where least squares strays."""
-    free = [n for n in names if n not in fixed]
-    # Rows where the joint may stick (filtered speed within 3 sigma of its noise) tell
-    # nothing of F sign(dq) and drag the friction estimates: leave them out of the start.
-    slow = max(
-        3 * speed_noise(noise_scale(t.position, t.sample_period), t.sample_period,
-                        cutoff or default_cutoff(t.sample_period))
-        for t in data
-    )  # fmt: skip
-    ee = equation_error(data, friction=model, free=free, fixed=fixed, cutoff=cutoff, min_speed=slow)
-    start = {n: v for n, v in ee.values.items() if n in names}
-    speed = max(
-        float(np.percentile(np.abs(np.gradient(t.position)), 90)) / t.sample_period for t in data
-    )
-    start.setdefault("inertia", 1.0)
-    start["inertia"] = start["inertia"] if start["inertia"] > 0 else 1.0
-    scale = max(abs(start.get("damping", 0.0)) * speed, 1e-3 * start["inertia"] * speed)
-    for n in ("damping", "coulomb"):
-        if n in names:
-            start[n] = max(start.get(n, 0.0), 1e-2 * scale)
-    if "static" in names:
-        # static = coulomb would make stribeck_velocity inert (a zero Jacobian column):
-        # start with a visible Stribeck dip.
-        start["static"] = max(start.get("static", 0.0), 1.25 * start["coulomb"])
-    if "stribeck_velocity" in names:
-        start["stribeck_velocity"] = start.get("stribeck_velocity", 0.1 * speed)
-    if model == "lugre":
-        noise = min(noise_scale(t.position, t.sample_period) for t in data)
-        start["bristle_stiffness"] = start["static"] / (10 * noise)
-        start["bristle_damping"] = 1e-3 * math.sqrt(start["bristle_stiffness"] * start["inertia"])
-    start.setdefault("offset", 0.0)
-    if "gravity" in names:
-        start["gravity"] = max(start.get("gravity", 0.0), 1e-3 * scale)
-        start.setdefault("gravity_angle", 0.0)
-    start.update(fixed)
-    return start
-
-
-def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
+def _problems(data, joint, options, delay, *, offsets=True) -> list[TrialProblem]:
     problems = []
     first_gravity = next((t.name for t in data if t.gravity), None)
     for t in data:
@@ -345,67 +249,65 @@ def _problems(data, joint, options, *, offsets=True) -> list[TrialProblem]:
                 segment_ticks=ticks,
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
-                delay=bool(
-                    options.delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0
-                ),
+                delay=bool(delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0),
             )
         )
     return problems
 
 
-def _layout(model, joint, data, options, problems) -> Layout:
+def _layout(model, joint, data, options, problems, fixed=()) -> Layout:
     gravity = any(t.gravity for t in data)
-    return Layout(model, joint, options.substeps, tuple(p.nuisance_size for p in problems), gravity)
+    sizes = tuple(p.nuisance_size for p in problems)
+    return Layout(model, joint, options.substeps, sizes, gravity, terms_for(fixed))
 
 
-def _nested_start(param, start, nested: ModelFit, nuisance: np.ndarray) -> np.ndarray:
-    """x from the optimum of a nested model: its shared values and nuisance, a small dip."""
-    values = dict(start)
-    values.update({n: v for n, v in nested.values.items() if n in values})
-    if "static" in param.free and "coulomb" in values:
-        values["static"] = _DIP * values["coulomb"]
-    return np.concatenate([param.internal(values), nuisance])
-
-
-def _fit_model(model, data, joint, fix, bounds, options, nested=None) -> ModelFit:
+def _names(model, data, joint) -> tuple[str, ...]:
+    """The physical parameters a fit of `model` to `data` touches (free or fixed)."""
     torque = any(t.forced for t in data)
-    gravity = any(t.gravity for t in data)
-    names = physical_names(model, joint=joint, torque=torque, gravity=gravity)
-    always = {} if torque or "inertia" in fix else {"inertia": 1.0}
+    return physical_names(model, joint=joint, torque=torque, gravity=any(t.gravity for t in data))
+
+
+def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
+    names = _names(model, data, setup.joint)
+    fix, options = setup.fix, setup.options
+    always = {} if any(t.forced for t in data) or "inertia" in fix else {"inertia": 1.0}
     for name in fix:
         if name not in names:
             always[name] = fix[name]  # a term the model does not free, set by the user
     fixed = {**always, **fix}
-    start = _start_values(model, names, data, fixed, options.cutoff)
-    param = parameterise(names, start, fix=fix, bounds=bounds, always_fixed=always)
-    problems = _problems(data, joint, options)
-    layout = _layout(model, joint, data, options, problems)
+    # Under friction="auto" a guess of `static` is for the models that have one.
+    given = {n: v for n, v in setup.start.items() if n in names}
+    start = start_values(model, names, data, fixed, options.cutoff, given)
+    param = parameterise(names, start, fix=fix, bounds=setup.bounds, always_fixed=always)
+    problems = tuple(_problems(data, setup.joint, options, setup.delay))
+    layout = _layout(model, setup.joint, data, options, problems, fixed)
     x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
 
-    def solve(x):
+    def solve(x, steps=options.max_steps):
         return fit_output_error(
-            x, param, tuple(problems), layout, rtol=_FTOL, atol=options.tolerance,
-            max_steps=options.max_steps,
-        )  # fmt: skip
+            x, param, problems, layout, rtol=_FTOL, atol=options.tolerance, max_steps=steps
+        )
 
-    fit = solve(x0)
-    restarts: list[dict] = []
+    # One evaluation (no step) first: a start where the simulation diverges is no fit at all.
+    check_finite(solve(x0, 0), param, data, "at the fit's start")
+    fit, restarts = solve(x0), []
+    if options.multistart:
+        starts = _multistart.sobol_starts(param, x0, options.multistart, seed=setup.seed)
+        fit, log = _multistart.batched(fit, starts, param, problems, layout, rtol=_FTOL,
+                                       atol=options.tolerance, max_steps=options.max_steps)  # fmt: skip
+        restarts.append(log)
     if nested is not None and nested.problem is not None:
         inner = nested.problem
-        other = solve(_nested_start(param, start, nested, inner.x[len(inner.param.free) :]))
-        restarts.append(
-            {
-                "start": nested.friction,
-                "cost": float(other.cost),
-                "accepted": bool(other.cost < fit.cost),
-            }
-        )
-        fit = other if other.cost < fit.cost else fit
+        other = solve(nested_start(param, start, nested.values, inner.x[len(inner.param.free) :]))
+        better = bool(other.cost < fit.cost)
+        restarts.append({"start": nested.friction, "cost": float(other.cost), "accepted": better})
+        fit = other if better else fit
     washboard = [n for n in _multistart.WASHBOARD if n in param.free]
     if washboard and options.restarts:
         fit, log = _multistart.descend(solve, fit, param, washboard)
         restarts += log
-    summary = _summarise(model, param, problems, layout, fit, data, start, fixed)
+    check_finite(fit, param, data, "at the optimum")
+    summary = summarise(model, param, problems, layout, fit, data, start, fixed)
     summary.optimiser["restarts"] = restarts
     return dataclasses.replace(summary, x0=x0)
 
@@ -437,124 +339,22 @@ def _bootstrapped(fit: ModelFit, data, blocks, replicates: int, seed: int, optio
     )
 
 
-def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: list[str]):
-    """Gauss-Newton and robust (HAC) covariances of the free physical parameters, the Fisher
-    information in scale-free coordinates, and what the robust estimator used."""
-    k = len(param.free)
-    d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
-    to_physical = np.outer(d, d)
-    plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
-    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
-    safe = np.where(d != 0, d, 1.0)
-    method = {
-        "estimator": "hac",
-        "std": "covariance_robust",
-        "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
-        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
-        "bandwidth from Sokal's automatic window of the influence series",
-        "bandwidth": dict(zip(names, lags, strict=True)),
-    }
-    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
-
-
-def _summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
-    shared, parts = split(fit.x, param, layout)
-    values = param.values(shared)
-    n_data = sum(len(t) for t in data)
-    n_total = int(fit.x.size)
-    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
-    std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
-    denominator = np.where(std_free > 0, std_free, 1.0)
-    correlation = cov / np.outer(denominator, denominator)
-    std = {n: 0.0 for n in values}
-    std.update(dict(zip(param.free, std_free.tolist(), strict=True)))
-    fine = predict(
-        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
-    )
-    trials = [
-        _trial_report(t, p, np.asarray(b.position), f, z)
-        for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
-    ]
-    rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
-    for r in trials:
-        r.pop("_errors")
-    warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
-    if "stribeck_velocity" in param.free:
-        i = param.free.index("stribeck_velocity")
-        if std_free[i] > 0.5 * values["stribeck_velocity"]:
-            warnings.append(
-                "stribeck_velocity is not identifiable from these data (std "
-                f"{std_free[i]:.3g} > half its value): excite lower velocities"
-            )
-    if not fit.success:
-        warnings.append(f"the {model} fit did not converge: {fit.message}")
-    return ModelFit(
-        friction=model,
-        names=param.free,
-        values=values,
-        std=std,
-        covariance=plain,
-        correlation=correlation,
-        fixed=dict(fixed),
-        start={n: float(v) for n, v in start.items()},
-        trials=trials,
-        criteria=_selection.information_criteria(rss, n_data, n_total),
-        warnings=warnings,
-        optimiser={"method": "levenberg_marquardt", "status": fit.message,
-                   "success": fit.success, "iterations": fit.steps},
-        problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
-        covariance_robust=cov,
-        uncertainty=method,
-    )  # fmt: skip
-
-
-def _trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict:
-    """Metrics, trace and substep check of one trial from its simulated segments (at the fit's
-    substeps and at twice as many)."""
-    nuisance = jax.tree.map(np.asarray, problem).nuisance(np.asarray(z))  # numpy, no dispatch
-    offset = float(nuisance["position_offset"])
-    predicted = _unsegment(segments, len(t)) + offset
-    noise = float(problem.noise)
-    report = {
-        "name": t.name,
-        "kind": t.kind,
-        "samples": len(t),
-        "segments": problem.segments,
-        "gravity": t.gravity,
-        "initial_position": float(nuisance["initial_position"][0]),
-        "initial_velocity": float(nuisance["initial_velocity"][0]),
-        "position_offset": offset,
-        **({"delay": float(nuisance["delay"])} if problem.delay else {}),
-        "metrics": _metrics.fit_metrics(t.position, predicted, noise),
-        "_errors": (t.position - predicted) / noise,
-        "trace": fit_trace(t.position, predicted, t.sample_period),
-    }
-    change = _unsegment(fine, len(t)) + offset - predicted
-    report["substep_sensitivity"] = float(np.sqrt(np.mean(change**2))) / noise
-    return report
-
-
-def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
-    """[segments, ticks + 1] overlapping rows back to [time]."""
-    rows = np.asarray(rows)
-    flat = np.concatenate([rows[:, :-1].ravel(), rows[-1, -1:]])
-    return flat[:n]
-
-
-def _validate(chosen: ModelFit, t: TrialData, joint: str, options: _Options) -> dict:
+def _validate(chosen: ModelFit, t: TrialData, setup: _Setup) -> dict:
     """Score a held-out trial: the identified parameters, only the initial states fitted."""
+    options = setup.options
     names = tuple(chosen.values)
     param = parameterise(names, chosen.values, always_fixed=chosen.values)
-    problems = _problems([t], joint, options, offsets=False)
-    layout = _layout(chosen.friction, joint, [t], options, problems)
+    problems = _problems([t], setup.joint, options, setup.delay, offsets=False)
+    layout = _layout(chosen.friction, setup.joint, [t], options, problems, chosen.fixed)
     fit = fit_output_error(
         np.zeros(layout.sizes[0]), param, tuple(problems), layout, rtol=_FTOL,
         atol=options.tolerance, max_steps=options.max_steps,
     )  # fmt: skip
+    check_finite(fit, param, [t], "validating the identified model")
     _, parts = split(fit.x, param, layout)
     fine = predict(
         fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
     )
-    report = _trial_report(t, problems[0], np.asarray(fit.blocks[0].position), fine[0], parts[0])
+    report = trial_report(t, problems[0], np.asarray(fit.blocks[0].position), fine[0], parts[0])
     report.pop("_errors")
     return report

@@ -21,6 +21,14 @@ acceptance sweep (tests/test_identify_coverage.py, equation-error start) no rest
 accepted, and each candidate went back to the first optimum in 3-4 iterations (a round: some
 15 iterations, about half of a fit's total); from the benchmark's 2x start, one of seeds 0-3
 (seed 2) still took one. The round stays as the safety net it is.
+
+Far starts are another matter: from a user's start twice the truth, a free swing's Stribeck fit
+lands in a far basin (static +705 %, 96.9 % fit, "converged") that no rung move reaches. A
+multi-start covers the neighbourhood instead (`sobol_starts`, `batched`): a scrambled Sobol
+set of starts, each free magnitude (inertia, damping, friction, gravity...) log-uniform within
+a factor `SPREAD` of the start, bounded ones uniform in their bounds, signed ones (offset,
+gravity angle: the data pin them) at the start; every start solved at once by one `vmap`ed
+Levenberg-Marquardt loop (one compiled program for the batch), and the lowest cost kept.
 """
 
 from __future__ import annotations
@@ -29,7 +37,9 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import scipy.stats
 
+from ._output_error import fit_output_error_batch
 from ._parameters import Parameterisation
 
 # Parameters whose cost is a washboard (restarted along), where free.
@@ -37,6 +47,7 @@ WASHBOARD = ("stribeck_velocity",)
 # Factors the washboard coordinate is moved by, nearest rungs first.
 FACTORS = (1.1, 1 / 1.1, 1.25, 1 / 1.25)
 ROUNDS = 4  # most rounds of restarts (each started from the best optimum so far)
+SPREAD = 4.0  # a multistart's magnitudes lie within this factor of the start, either way
 
 
 def shifted(param: Parameterisation, x: np.ndarray, name: str, factor: float) -> np.ndarray:
@@ -91,3 +102,38 @@ def descend(
         if not improved:
             break
     return best, log
+
+
+def sobol_starts(param: Parameterisation, x0: np.ndarray, count: int, *, seed: int = 0):
+    """`count` starts [count, n] around `x0` (a scrambled Sobol set; the nuisance as in x0)."""
+    k = len(param.free)
+    values = param.values(x0[:k])
+    # Sobol points are balanced in powers of two; the first `count` of the next are kept.
+    u = scipy.stats.qmc.Sobol(max(k, 1), scramble=True, seed=seed)
+    u = u.random_base2(max(0, math.ceil(math.log2(count))))[:count]
+    out = np.repeat(np.asarray(x0, dtype=np.float64)[None], count, axis=0)
+    for i, (name, kind) in enumerate(zip(param.free, param.kinds, strict=True)):
+        if kind == "linear":
+            continue
+        for row in range(count):
+            if kind == "logistic":
+                low, high = float(param.low[i]), float(param.high[i])
+                moved = low + (high - low) * (0.02 + 0.96 * u[row, i])
+            else:
+                moved = max(values[name], 1e-12) * SPREAD ** (2 * u[row, i] - 1)
+            out[row, i] = param.internal(dict(values, **{name: moved}))[i]
+    return out
+
+
+def batched(fit, starts: np.ndarray, param, problems, layout, **solve) -> tuple[object, dict]:
+    """The better of `fit` and the best of the batched solves from `starts`, and a log."""
+    best, costs, converged = fit_output_error_batch(starts, param, problems, layout, **solve)
+    better = math.isfinite(best.cost) and best.cost < fit.cost
+    log = {
+        "start": f"multistart of {len(starts)} (Sobol, within {SPREAD:g}x)",
+        "cost": float(best.cost),
+        "costs": [float(c) for c in costs],
+        "converged": int(np.sum(converged)),
+        "accepted": bool(better),
+    }
+    return (best if better else fit), log

@@ -14,6 +14,7 @@ import dataclasses
 from collections.abc import Callable, Iterator
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -89,6 +90,16 @@ def _solve(x0, param, problems, groups, layout: Layout, options: tuple, report: 
 
 
 @eqx.filter_jit
+def _solve_batch(x0s, param, problems, groups, layout: Layout, options: tuple):
+    """`_solve` from each row of x0s at once (one `vmap`ed loop); the lowest-cost result and
+    every member's cost and convergence."""
+    results = jax.vmap(lambda x0: _solve(x0, param, problems, groups, layout, options, False))(x0s)
+    cost = jnp.where(jnp.isfinite(results.cost), results.cost, jnp.inf)
+    best = jnp.argmin(cost)
+    return jax.tree.map(lambda a: a[best], results), results.cost, results.converged
+
+
+@eqx.filter_jit
 def _positions(x, param, problems, groups, layout: Layout):
     return _shooting.positions(x, param, problems, groups, layout)
 
@@ -126,6 +137,53 @@ class OutputErrorFit:
         return np.concatenate([_shooting.dense_rows(b, n)[0].reshape(-1, n) for b in self.blocks])
 
 
+def _options(problems, max_steps, atol, rtol, max_move) -> tuple:
+    max_move = MAX_MOVE if max_move is None else float(max_move)
+    values = (int(max_steps), float(atol), float(rtol), float(_count(problems)), max_move)
+    return tuple(jnp.asarray(v) for v in values)
+
+
+def _fit(result, max_steps: int) -> OutputErrorFit:
+    success = bool(result.converged)
+    steps = int(result.steps)
+    if success:
+        message = "converged"
+    elif steps >= max_steps:
+        message = "max steps reached"
+    else:
+        message = "no step lowers the cost (damping diverged)"
+    return OutputErrorFit(
+        np.asarray(result.x),
+        float(result.cost),
+        np.asarray(result.hessian),
+        result.aux,
+        success,
+        message,
+        steps,
+    )
+
+
+def fit_output_error_batch(
+    x0s,
+    param: Parameterisation,
+    problems: tuple[TrialProblem, ...],
+    layout: Layout,
+    *,
+    rtol: float = 1e-8,
+    atol: float = 1e-3,
+    max_steps: int = 100,
+    max_move: float | None = None,
+) -> tuple[OutputErrorFit, np.ndarray, np.ndarray]:
+    """`fit_output_error` from every row of `x0s` [starts, n] in one batched solve: the fit of
+    least cost, and each start's final cost and convergence [starts]."""
+    problems = tuple(problems)
+    result, cost, converged = _solve_batch(
+        jnp.asarray(x0s, dtype=jnp.float64), param, problems, _shooting.groups(problems), layout,
+        _options(problems, max_steps, atol, rtol, max_move),
+    )  # fmt: skip
+    return _fit(result, max_steps), np.asarray(cost), np.asarray(converged)
+
+
 def fit_output_error(
     x0,
     param: Parameterisation,
@@ -145,29 +203,8 @@ def fit_output_error(
     options, the data or the start share one compiled solve.
     """
     problems = tuple(problems)
-    max_move = MAX_MOVE if max_move is None else float(max_move)
-    options = tuple(
-        jnp.asarray(v)
-        for v in (int(max_steps), float(atol), float(rtol), float(_count(problems)), max_move)
-    )
     result = _solve(
         jnp.asarray(x0, dtype=jnp.float64), param, problems, _shooting.groups(problems), layout,
-        options, bool(_LISTENERS),
+        _options(problems, max_steps, atol, rtol, max_move), bool(_LISTENERS),
     )  # fmt: skip
-    success = bool(result.converged)
-    steps = int(result.steps)
-    if success:
-        message = "converged"
-    elif steps >= max_steps:
-        message = "max steps reached"
-    else:
-        message = "no step lowers the cost (damping diverged)"
-    return OutputErrorFit(
-        np.asarray(result.x),
-        float(result.cost),
-        np.asarray(result.hessian),
-        result.aux,
-        success,
-        message,
-        steps,
-    )
+    return _fit(result, max_steps)

@@ -172,7 +172,7 @@ def parameterise(
             raise InputError(f"unknown parameter {name!r} (known: {', '.join(PARAMETER_NAMES)})")
     for name, (lo, hi) in bounds.items():
         if not lo < hi:
-            raise InputError(f"--bounds {name}={lo}:{hi}: LO must be below HI")
+            raise InputError(f"bounds {name}={lo}:{hi}: LO must be below HI")
         if name in fix:
             raise InputError(f"parameter {name!r} is both fixed and bounded")
     fixed = dict(always_fixed or {})
@@ -241,14 +241,14 @@ def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, f
     joint can have: an unknown name, NaN or inf, a negative inertia, damping or friction (or a
     zero where it must be > 0, as the model file's rules), LO >= HI, a bound both fixed."""
     for name, value in fix.items():
-        _known(name, "--fix")
+        _known(name, "fix")
         try:
             _check_value(name, value, None)
         except InputError as e:
-            raise InputError(f"--fix {name}={value:g}: {e}") from None
+            raise InputError(f"fix {name}={value:g}: {e}") from None
     for name, (lo, hi) in bounds.items():
-        _known(name, "--bounds")
-        option = f"--bounds {name}={lo:g}:{hi:g}"
+        _known(name, "bounds")
+        option = f"bounds {name}={lo:g}:{hi:g}"
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise InputError(f"{option}: LO and HI must be finite")
         if not lo < hi:

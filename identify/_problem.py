@@ -261,7 +261,8 @@ class Layout:
     """Static facts of a fit: the joint's structure and where each trial's nuisance sits.
 
     `gravity`: whether the joint has a gravity term at all (some trial has gravity); without
-    one the fit's joint skips its sine in every substep.
+    one the fit's joint skips its sine in every substep. `fixed_terms`: the other
+    position-dependent terms (cogging, stops) that the user's fixed values switch on.
     """
 
     friction: str
@@ -269,14 +270,17 @@ class Layout:
     substeps: int
     sizes: tuple[int, ...]
     gravity: bool = True
+    fixed_terms: tuple[str, ...] = ()
 
     @property
     def terms(self) -> tuple[str, ...]:
-        return ("gravity",) if self.gravity and self.joint == "rotary" else ()
+        gravity = ("gravity",) if self.gravity and self.joint == "rotary" else ()
+        return gravity + tuple(t for t in self.fixed_terms if t != "gravity")
 
 
 def joint_of(values: dict, layout: Layout) -> diffsim.Joint:
-    """The fit's joint: only the position-dependent terms it needs (no cogging, no stops)."""
+    """The fit's joint: only the position-dependent terms it needs (gravity where a trial has
+    it; cogging and stops only where the user fixed their values)."""
     joint = diffsim.Joint(friction=layout.friction, kind=layout.joint, terms=layout.terms)
     return diffsim.replace(joint, **values)
 

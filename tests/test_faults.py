@@ -129,12 +129,11 @@ def test_tuning_through_a_diverging_simulation_writes_no_nan_gains(stiff_model, 
     assert "stop_stiffness=1e+07" in err
 
 
-@pytest.mark.xfail(
-    reason="identify: the fit slides to inertia ~1e-17 where the stops never diverge and exits 0 "
-    "with identifiability warnings; a fit pinned at a bound should say so",
-    strict=False,
-)
 def test_identify_through_a_diverging_simulation_is_one_line(tmp_path, capsys):
+    # The fixed stops are simulated (they were dropped), and the start's inertia is a physical
+    # one (equation error gave 2e-17: the constant torque is all offset): sqrt(k / J) h = 121
+    # at 10 substeps of 0.1 ms, far past the step's limit of 2, so the start's simulation
+    # diverges: exit 2, one line with the time and the values, no file.
     time = np.arange(200) / 1000.0
     position = Channel(np.tanh(20 * time), "rad")
     trial = Trial("a", "step", "rotary", time, {"position": position, "torque": Channel(0 * time + 0.1, "N m")})  # fmt: skip
@@ -145,7 +144,9 @@ def test_identify_through_a_diverging_simulation_is_one_line(tmp_path, capsys):
     fixes = "--fix stop_stiffness=1e9 --fix upper_limit=0.05 --fix lower_limit=-0.05"
     command = f"identify {rec} --friction viscous {fixes} -o {out / 'm.json'}"
     code, _, err, new = _run(command, capsys, out)
-    assert code == 2 and not new and err.strip().count("\n") == 0
+    assert code == 2 and not new and err.strip().count("\n") == 0, err
+    assert err.startswith("diffsim identify: error: trial 'a': the simulation diverged at t = ")
+    assert "stop_stiffness=1e+09" in err and "inertia=" in err and "Traceback" not in err
 
 
 # -- writes that fail ---------------------------------------------------------------------------
@@ -243,13 +244,13 @@ def test_a_fit_stopped_by_its_iteration_limit_says_so_with_its_status():
     import jax
 
     from diffsim._model import parse_model
-    from identify import identify
+    from identify import FitOptions, identify
 
     document = {"version": 1, "friction": "viscous", "parameters": {
         "inertia": {"value": 0.07}, "damping": {"value": 0.4}}}  # fmt: skip
     trial = synthetic_recording(parse_model(document), ["chirp"], seed=0).trials[0]
     with jax.enable_x64(True):
-        stopped = identify([trial], friction="viscous", max_steps=1)
+        stopped = identify([trial], friction="viscous", options=FitOptions(max_steps=1))
         finished = identify([trial], friction="viscous")
     assert not stopped.chosen.optimiser["success"] and finished.chosen.optimiser["success"]
     status = stopped.chosen.optimiser["status"]

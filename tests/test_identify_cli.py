@@ -114,9 +114,9 @@ def test_bad_options_exit_2_naming_the_problem_and_write_nothing(
 
 def test_identify_refuses_non_physical_fixed_values_before_fitting():
     # The API checks what the CLI checks, before any trial is read (none is given here).
-    with pytest.raises(ds.InputError, match="--fix inertia=-1"):
+    with pytest.raises(ds.InputError, match="^fix inertia=-1"):
         identify([], friction="viscous", fix={"inertia": -1.0})
-    with pytest.raises(ds.InputError, match="--bounds damping=-1:1"):
+    with pytest.raises(ds.InputError, match="^bounds damping=-1:1"):
         identify([], friction="viscous", bounds={"damping": (-1.0, 1.0)})
 
 

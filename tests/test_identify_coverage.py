@@ -17,9 +17,9 @@ import pytest
 import diffsim as ds
 from diffsim._model import Model
 from diffsim._synthetic import synthetic_recording
+from identify import FitOptions, identify
 from identify import _multistart as M
 from identify import _output_error as O
-from identify import identify
 from identify._parameters import parameterise
 
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
@@ -80,7 +80,7 @@ def test_one_fit_ends_where_a_fit_from_the_truth_ends():
     # With a whole step of friction applied against the end velocity, seed 0's fit stopped
     # one rung of a washboard away (stribeck_velocity 9 % low), and fits started at the truth
     # slid 5 to 15 std to a neighbouring rung.
-    single = identify(_recordings(0), friction="stribeck", restarts=False)
+    single = identify(_recordings(0), friction="stribeck", options=FitOptions(restarts=False))
     problem = single.chosen.problem
     param, solve = problem.param, _solver(problem)
     fit = solve(problem.x)

@@ -514,7 +514,9 @@ def chirp_swing_coverage(seeds, steps=2000):
     inside = []
     for seed in seeds:
         trials, truth, noise = chirp_swing(seed)
-        fit = identify.identify(trials, friction="coulomb", segment_duration=0.25).chosen
+        fit = identify.identify(
+            trials, friction="coulomb", options=identify.FitOptions(segment_duration=0.25)
+        ).chosen
         post = sample_posterior(fit, steps=steps, seed=seed, predictive_draws=8, say=lambda m: 0)
         assert post.nuisance == "profiled" and post.adjusted
         q = np.quantile(post.samples, (0.05, 0.95), axis=0)

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 import diffsim as ds
+from identify import FitOptions, identify, trial_data
 from identify import _identify as I
 from identify import _output_error as O
 from identify import _shooting as S
-from identify import identify, trial_data
 from identify._parameters import parameterise
+from identify._starts import start_values
 
 TRUTH = dict(inertia=0.07, damping=0.4, coulomb=0.3, static=0.5, stribeck_velocity=0.05)
 
@@ -69,13 +70,11 @@ def _two_trial_problem(substeps=4, delay=False):
         for i, q0 in enumerate((1.0, 0.5))
     ]
     data = [trial_data(chirp)] + [trial_data(s) for s in swings]
-    options = I._Options(
-        substeps, segment_duration=0.5, cutoff=None, max_steps=5, tolerance=1e-2, delay=delay
-    )
+    options = FitOptions(substeps, segment_duration=0.5, max_steps=5, tolerance=1e-2)
     names = I.physical_names("stribeck", joint="rotary", torque=True, gravity=True)
-    start = I._start_values("stribeck", names, data, {}, None)
+    start = start_values("stribeck", names, data, {}, None)
     param = parameterise(names, start)
-    problems = tuple(I._problems(data, "rotary", options))
+    problems = tuple(I._problems(data, "rotary", options, delay))
     layout = I._layout("stribeck", "rotary", data, options, problems)
     return param, problems, layout, start
 
@@ -125,7 +124,7 @@ def test_equal_fits_reuse_one_compiled_solve_and_report_every_iteration():
 def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
     joint = ds.Joint(inertia=0.07, damping=0.4)
     chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=4.0, f1=10.0), 3)
-    result = identify([chirp], friction="viscous", segment_duration=1.0)
+    result = identify([chirp], friction="viscous", options=FitOptions(segment_duration=1.0))
     for name, truth in (("inertia", 0.07), ("damping", 0.4)):
         value, std = result.values[name], result.std[name]
         assert value == pytest.approx(truth, rel=0.01), name

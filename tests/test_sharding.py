@@ -47,7 +47,7 @@ MCMC_AND_TUNING = textwrap.dedent(
     ONE = batch_mesh(jax.devices()[:1])
 
     # -- MCMC walkers: a simulated chirp's log-posterior, 18 walkers (9 a move: padded to 12)
-    from identify import identify
+    from identify import FitOptions, identify
     from identify import _mcmc
     from identify._posterior import prepare
     model = ds.parse_model({"version": 1, "joint": "rotary", "friction": "viscous",
@@ -55,7 +55,9 @@ MCMC_AND_TUNING = textwrap.dedent(
         "sensor": {"resolution": 0.0, "noise_std": 1e-3}})
     options = {"duration": 1.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
     rec = ds.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    fit = identify(rec.trials, friction="viscous", restarts=False, max_steps=20).chosen
+    fit = identify(
+        rec.trials, friction="viscous", options=FitOptions(restarts=False, max_steps=20)
+    ).chosen
     start = prepare(fit.problem, trial_names=("chirp",), std=fit.std, walkers=18, seed=0)
     batch = 9
     sharded = _mcmc.sharded_log_prob(start.posterior, batch)

@@ -28,6 +28,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--bounds", action="append", metavar="NAME=LO:HI", help="keep a parameter inside"
     )
     parser.add_argument(
+        "--start",
+        action="append",
+        metavar="NAME=VALUE",
+        help="start the fit of a parameter here (SI units; repeatable), not at its "
+        "equation-error estimate",
+    )
+    parser.add_argument(
+        "--multistart",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also solve from N starts around the start at once (scrambled Sobol, magnitudes "
+        "within 4x) and keep the lowest cost; for far or doubtful starts",
+    )
+    parser.add_argument(
+        "--substeps",
+        type=int,
+        default=10,
+        metavar="N",
+        help="plant substeps per sample in the fit's simulations (default 10); more if a "
+        "warning says the step is too coarse",
+    )
+    parser.add_argument(
         "--validate", action="append", default=[], metavar="REC.mcap", help="held-out recordings"
     )
     parser.add_argument(
@@ -194,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from identify import identify, result_document
+    from identify import FitOptions, identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
@@ -216,24 +239,30 @@ def run(args: argparse.Namespace) -> int:
         )
     fix = parse_assignments(args.fix, "--fix")
     bounds = parse_bounds(args.bounds)
-    check_physical(fix, bounds)  # before reading any recording
+    start = parse_assignments(args.start, "--start")
+    _flags(lambda: check_physical(fix, bounds))  # before reading any recording
+    options = _flags(lambda: FitOptions(substeps=args.substeps, multistart=args.multistart))
     window = parse_window(args.window)
     trials = _trials(args.recordings, args.trial, args.joint)
     validate = _trials(args.validate, None, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
-        result = identify(
-            trials,
-            friction=args.friction,
-            fix=fix,
-            bounds=bounds,
-            validate=validate,
-            window=window,
-            progress=lambda stage: status.update(stage),
-            bootstrap=args.bootstrap,
-            seed=args.seed,
-            bootstrap_block=args.bootstrap_block,
-            delay=args.delay,
+        result = _flags(
+            lambda: identify(
+                trials,
+                friction=args.friction,
+                fix=fix,
+                bounds=bounds,
+                start=start,
+                validate=validate,
+                window=window,
+                delay=args.delay,
+                options=options,
+                bootstrap=args.bootstrap,
+                bootstrap_block=args.bootstrap_block,
+                seed=args.seed,
+                progress=lambda stage: status.update(stage),
+            )
         )
     document = result_document(result)
     if request is not None:
@@ -245,9 +274,12 @@ def run(args: argparse.Namespace) -> int:
         for warning in document["mcmc"]["warnings"]:
             print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
     write_json(args.output, document, force=args.force)
-    _summary(Console(), result, args.output)
+    out = Console()
+    _summary(out, result, args.output)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {warning}", file=sys.stderr)
+    # Last: the optimiser's status and the model's adequacy, never "converged" alone.
+    out.print(f"{result.status} ({result.wall_time:.1f} s)", highlight=False, soft_wrap=True)
     return 0
 
 
@@ -264,18 +296,25 @@ def _summary(console, result, output) -> None:
         std = "fixed" if name in fit.fixed else f"{fit.std[name]:.3g}"
         table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint))
     console.print(table)
-    trials = Table(title="fit per trial (position)")
-    for column in ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p"):
+    trials = Table(title="fit per trial (position): segments, and a free run of the whole trial")
+    columns = ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p", "RMSE / noise",
+               "free-run RMSE", "free-run fit %", "substep sens.")  # fmt: skip
+    for column in columns:
         trials.add_column(column, justify="right")
     rows = [(t, "") for t in fit.trials] + [(t, " (validation)") for t in result.validation]
     for t, tag in rows:
-        m = t["metrics"]
+        m, run = t["metrics"], t.get("free_run", {})
+        diverged = "diverged_at" in run
         trials.add_row(
             t["name"] + tag,
             f"{m['rmse']:.3g}",
             f"{m['relative_error_percent']:.3g}",
             f"{m['fit_percent']:.4g}",
             f"{m['ljung_box']['p_value']:.2g}",
+            f"{m['rmse'] / m['noise_std']:.3g}" if m["noise_std"] > 0 else "-",
+            "diverged" if diverged else f"{run.get('rmse', float('nan')):.3g}",
+            "-" if diverged else f"{run.get('fit_percent', float('nan')):.4g}",
+            f"{t['substep_sensitivity']:.2g}",
         )
     console.print(trials)
     if len(result.fits) > 1:
@@ -286,8 +325,25 @@ def _summary(console, result, output) -> None:
             mark = " *" if name == fit.friction else ""
             criteria.add_row(name + mark, f"{f.criteria['aic']:.1f}", f"{f.criteria['bic']:.1f}")
         console.print(criteria)
-    optimiser = fit.optimiser
-    console.print(
-        f"{optimiser['status']} after {optimiser['iterations']} iterations, "
-        f"{result.wall_time:.1f} s"
-    )
+
+
+# The library names its arguments; the CLI's messages name the flags that set them.
+_FLAGS = {"start": "--start", "multistart": "--multistart", "substeps": "--substeps",
+          "bootstrap_block": "--bootstrap-block", "bootstrap": "--bootstrap",
+          "friction": "--friction", "delay": "--delay", "fix": "--fix", "bounds": "--bounds"}  # fmt: skip
+
+
+def _flags(call):
+    """`call()`, its `InputError` reworded to name the flag where it names an argument."""
+    from .._errors import InputError
+
+    try:
+        return call()
+    except InputError as e:
+        text = str(e)
+        for name, flag in _FLAGS.items():
+            text = text.replace(f" with {name}:", f" with {flag}:")
+        head, _, rest = text.partition(" ")
+        if head in _FLAGS:
+            text = f"{_FLAGS[head]} {rest}"
+        raise InputError(text) from None

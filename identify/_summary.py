@@ -1,0 +1,144 @@
+"""A fitted model's account: covariances, per-trial metrics and the substep check, warnings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from diffsim import SimulationError
+
+from . import _covariance, _metrics, _selection
+from ._data import TrialData
+from ._log_posterior import FitProblem
+from ._output_error import OutputErrorFit, TrialProblem, predict, split
+from ._parameters import Parameterisation
+from ._result import ModelFit
+from ._traces import fit_trace
+
+
+def check_finite(fit: OutputErrorFit, param: Parameterisation, data, where: str):
+    """`SimulationError` naming the trial, the time and the parameters if a segment's simulation
+    at `fit.x` is not finite (the fit's residuals replace such samples by a huge finite value,
+    so the solver rejects steps into them; at a start or an optimum it is no fit at all)."""
+    for t, b in zip(data, fit.blocks, strict=True):
+        position = np.asarray(b.position)
+        bad = ~np.isfinite(position)
+        if not bad.any():
+            continue
+        segment, j = np.argwhere(bad)[0]
+        ticks = position.shape[1] - 1
+        sample = int(segment) * ticks + int(j)
+        values = param.values(fit.x[: len(param.free)])
+        named = ", ".join(f"{n}={v:g}" for n, v in values.items())
+        raise SimulationError(
+            f"trial {t.name!r}: the simulation diverged at t = {sample * t.sample_period:.6g} s "
+            f"(sample {sample}) {where}, with {named}; more substeps, or a start nearer the "
+            "data, may avoid it"
+        )
+
+
+def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: list[str]):
+    """Gauss-Newton and robust (HAC) covariances of the free physical parameters, the Fisher
+    information in scale-free coordinates, and what the robust estimator used."""
+    k = len(param.free)
+    d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
+    to_physical = np.outer(d, d)
+    plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
+    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    safe = np.where(d != 0, d, 1.0)
+    method = {
+        "estimator": "hac",
+        "std": "covariance_robust",
+        "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
+        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
+        "bandwidth from Sokal's automatic window of the influence series",
+        "bandwidth": dict(zip(names, lags, strict=True)),
+    }
+    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
+
+
+def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
+    """The `ModelFit` of an output-error optimum."""
+    shared, parts = split(fit.x, param, layout)
+    values = param.values(shared)
+    n_data = sum(len(t) for t in data)
+    n_total = int(fit.x.size)
+    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
+    std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
+    denominator = np.where(std_free > 0, std_free, 1.0)
+    correlation = cov / np.outer(denominator, denominator)
+    std = {n: 0.0 for n in values}
+    std.update(dict(zip(param.free, std_free.tolist(), strict=True)))
+    fine = predict(
+        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
+    )
+    trials = [
+        trial_report(t, p, np.asarray(b.position), f, z)
+        for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
+    ]
+    rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
+    for r in trials:
+        r.pop("_errors")
+    warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
+    if "stribeck_velocity" in param.free:
+        i = param.free.index("stribeck_velocity")
+        if std_free[i] > 0.5 * values["stribeck_velocity"]:
+            warnings.append(
+                "stribeck_velocity is not identifiable from these data (std "
+                f"{std_free[i]:.3g} > half its value): excite lower velocities"
+            )
+    if not fit.success:
+        warnings.append(f"the {model} fit did not converge: {fit.message}")
+    return ModelFit(
+        friction=model,
+        names=param.free,
+        values=values,
+        std=std,
+        covariance=plain,
+        correlation=correlation,
+        fixed=dict(fixed),
+        start={n: float(v) for n, v in start.items()},
+        trials=trials,
+        criteria=_selection.information_criteria(rss, n_data, n_total),
+        warnings=warnings,
+        optimiser={"method": "levenberg_marquardt", "status": fit.message,
+                   "success": fit.success, "iterations": fit.steps},
+        problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
+        covariance_robust=cov,
+        uncertainty=method,
+    )  # fmt: skip
+
+
+def trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict:
+    """Metrics, trace and substep check of one trial from its simulated segments (at the fit's
+    substeps and at twice as many)."""
+    nuisance = jax.tree.map(np.asarray, problem).nuisance(np.asarray(z))  # numpy, no dispatch
+    offset = float(nuisance["position_offset"])
+    predicted = _unsegment(segments, len(t)) + offset
+    noise = float(problem.noise)
+    report = {
+        "name": t.name,
+        "kind": t.kind,
+        "samples": len(t),
+        "segments": problem.segments,
+        "gravity": t.gravity,
+        "initial_position": float(nuisance["initial_position"][0]),
+        "initial_velocity": float(nuisance["initial_velocity"][0]),
+        "position_offset": offset,
+        **({"delay": float(nuisance["delay"])} if problem.delay else {}),
+        "metrics": _metrics.fit_metrics(t.position, predicted, noise),
+        "_errors": (t.position - predicted) / noise,
+        "trace": fit_trace(t.position, predicted, t.sample_period),
+    }
+    change = _unsegment(fine, len(t)) + offset - predicted
+    report["substep_sensitivity"] = float(np.sqrt(np.mean(change**2))) / noise
+    return report
+
+
+def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
+    """[segments, ticks + 1] overlapping rows back to [time]."""
+    rows = np.asarray(rows)
+    flat = np.concatenate([rows[:, :-1].ravel(), rows[-1, -1:]])
+    return flat[:n]
