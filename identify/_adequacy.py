@@ -17,11 +17,15 @@ closed-loop trials under their own controller. Its RMSE and fit % go into the tr
   estimate (median-based second differences, floored at the quantisation step / sqrt 12) is
   off by tens of per cent on coloured or quantised noise, which 3 leaves room for;
 - the step is too coarse: `substep_sensitivity` s is the RMS change of the simulated
-  position, in noise std, when the substeps are doubled. The integrator is first order in h,
-  so by Richardson's argument the fit's own discretisation error is about
-  (q_h - q_h/2) / (1 - 2^-1) = 2 s noise std. Above s = `SUBSTEP_LIMIT` (0.5) that error
-  exceeds the noise itself: the fitted parameters absorb a systematic error larger than the
-  residual they are judged by.
+  position, in noise std, when the substeps are doubled (reported, not judged alone: 1.1 on
+  EMPS, where the model error is 50 times the noise, matters less than 0.3 where the fit
+  reaches the noise). What matters is what it does to the parameters: one Gauss-Newton step
+  from the optimum on the change of the residuals gives the move dx that refitting at twice
+  the substeps would make (`_summary.substep_shift`); the integrator is first order in h, so
+  by Richardson's argument the fit's own discretisation error is about 2 dx. A trial whose
+  step biases some parameter by more than `SUBSTEP_BIAS` (1) of that parameter's std
+  (`substep_bias`, per parameter, in std) makes the reported interval miss by its own width.
+  Validation trials fit no parameters and are not judged by it.
 
 The verdict, one clause, goes beside the optimiser's status in the final line.
 """
@@ -46,7 +50,7 @@ from ._result import ModelFit
 
 FREE_RUN_FIT = 90.0  # [%] least free-run fit of a model that describes its trial
 RESIDUAL_RATIO = 3.0  # most residual RMS / noise estimate
-SUBSTEP_LIMIT = 0.5  # most substep sensitivity [noise std]: a discretisation error of 1 noise std
+SUBSTEP_BIAS = 1.0  # most bias [std] the step may put on a parameter (2 x the refit's move)
 
 
 def drifts(t: TrialData) -> bool:
@@ -118,14 +122,34 @@ def _problems(t: TrialData, report: dict, substeps: int) -> tuple[list[str], lis
             f"({m['rmse']:.3g} against {m['noise_std']:.3g} {unit}): the model leaves "
             "structure that noise does not explain"
         )
-    s = report["substep_sensitivity"]
-    if not s <= SUBSTEP_LIMIT:
+    bias = report.get("substep_bias", {})
+    worst = sorted(bias, key=bias.get, reverse=True)
+    if worst and not bias[worst[0]] <= SUBSTEP_BIAS:
+        named = ", ".join(f"{n} by {bias[n]:.2g} std" for n in worst[:3] if bias[n] > SUBSTEP_BIAS)
         bad.append(
             f"trial {name}: the simulation step is too coarse: doubling the substeps moves the "
-            f"simulated position by {s:.3g} noise std (RMS), so the fit's discretisation error "
-            f"is about {2 * s:.3g} noise std; fit with more substeps (now {substeps})"
+            f"simulated position by {report['substep_sensitivity']:.3g} noise std (RMS), and "
+            f"the step's error biases {named} of their intervals; fit with more substeps "
+            f"(now {substeps})"
         )
     return bad, said
+
+
+def _reasons(t: TrialData, report: dict) -> str:
+    """The failed checks of a trial report, in a few words (a drifting free run is none)."""
+    run, m = report["free_run"], report["metrics"]
+    out = []
+    if drifts(t):
+        pass
+    elif "diverged_at" in run:
+        out.append("free run diverges")
+    elif not run["fit_percent"] >= FREE_RUN_FIT:
+        out.append(f"free-run fit {run['fit_percent']:.1f} %")
+    if not m["rmse"] <= RESIDUAL_RATIO * m["noise_std"]:
+        out.append(f"residual {m['rmse'] / m['noise_std']:.3g}x the noise")
+    if not max(report.get("substep_bias", {}).values(), default=0.0) <= SUBSTEP_BIAS:
+        out.append("step too coarse")
+    return ", ".join(out)
 
 
 def assess(
@@ -144,7 +168,7 @@ def assess(
     ]
     checked = [dict(r, free_run=free_run(t, r, joint, substeps))
                for t, r in zip(held_out, validation, strict=True)]  # fmt: skip
-    warnings, inadequate, drifting = list(fit.warnings), [], []
+    warnings, inadequate, drifting, reasons = list(fit.warnings), [], [], []
     pairs = [(t, r) for t, r in zip(data, trials, strict=True)]
     pairs += [(t, dict(r, _validation=True)) for t, r in zip(held_out, checked, strict=True)]
     for t, r in pairs:
@@ -152,11 +176,11 @@ def assess(
         warnings += bad + said
         if bad:
             inadequate.append(t.name)
+            reasons.append(f"{t.name!r} ({_reasons(t, r)})")
         elif said:
             drifting.append(t.name)
     if inadequate:
-        verdict = ("the model does NOT describe " + ", ".join(map(repr, inadequate))
-                   + " (see the warnings)")  # fmt: skip
+        verdict = "the model does NOT describe " + ", ".join(reasons) + ": see the warnings"
     else:
         verdict = (
             f"the model describes every trial (free runs fit >= {FREE_RUN_FIT:g} %, residuals "
@@ -173,7 +197,7 @@ def assess(
         "thresholds": {
             "free_run_fit_percent": FREE_RUN_FIT,
             "residual_ratio": RESIDUAL_RATIO,
-            "substep_sensitivity": SUBSTEP_LIMIT,
+            "substep_bias_std": SUBSTEP_BIAS,
         },  # fmt: skip
     }
     fit = dataclasses.replace(fit, trials=trials, warnings=warnings, adequacy=adequacy)

@@ -78,6 +78,13 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
         trial_report(t, p, np.asarray(b.position), f, z)
         for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
     ]
+    slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
+    for r, p, b, f in zip(trials, problems, fit.blocks, fine, strict=True):
+        shift = slope * substep_shift(fit, p, b, f)[: len(param.free)]
+        r["substep_bias"] = {
+            n: 2 * float(abs(d)) / s for n, d, s in zip(param.free, shift, std_free, strict=True)
+            if s > 0
+        }  # fmt: skip
     rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
     for r in trials:
         r.pop("_errors")
@@ -109,6 +116,22 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
         covariance_robust=cov,
         uncertainty=method,
     )  # fmt: skip
+
+
+def substep_shift(fit: OutputErrorFit, problem: TrialProblem, blocks, fine) -> np.ndarray:
+    """The move of x [n] that refitting at twice the substeps would make because of this
+    trial, by one Gauss-Newton step from the optimum: -H^+ J^T dr, dr the change of the
+    trial's weighted sample residuals (its continuity gaps left out). The integrator is first
+    order, so the fit's own discretisation error moves x by about twice this."""
+    n = fit.x.size
+    change = (np.asarray(fine) - np.asarray(blocks.position)) * np.asarray(problem.weight)
+    rows = np.zeros(np.asarray(blocks.residuals).shape)
+    rows[:, : change.shape[1]] = np.where(np.isfinite(change), change, 0.0)
+    g = np.zeros(n + 1)
+    np.add.at(
+        g, np.asarray(blocks.columns), np.einsum("krp,kr->kp", np.asarray(blocks.blocks), rows)
+    )
+    return -np.linalg.lstsq(fit.hessian, g[:n], rcond=1e-12)[0]
 
 
 def trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict:

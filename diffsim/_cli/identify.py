@@ -297,10 +297,10 @@ def _summary(console, result, output) -> None:
         table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint))
     console.print(table)
     trials = Table(title="fit per trial (position): segments, and a free run of the whole trial")
-    columns = ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p", "RMSE / noise",
-               "free-run RMSE", "free-run fit %", "substep sens.")  # fmt: skip
+    columns = ("trial", "RMSE", "fit %", "RMSE/noise", "Ljung-Box p", "free-run RMSE",
+               "free-run fit %", "substep sens.")  # fmt: skip
     for column in columns:
-        trials.add_column(column, justify="right")
+        trials.add_column(column, justify="right", no_wrap=column == "trial")
     rows = [(t, "") for t in fit.trials] + [(t, " (validation)") for t in result.validation]
     for t, tag in rows:
         m, run = t["metrics"], t.get("free_run", {})
@@ -308,10 +308,9 @@ def _summary(console, result, output) -> None:
         trials.add_row(
             t["name"] + tag,
             f"{m['rmse']:.3g}",
-            f"{m['relative_error_percent']:.3g}",
             f"{m['fit_percent']:.4g}",
-            f"{m['ljung_box']['p_value']:.2g}",
             f"{m['rmse'] / m['noise_std']:.3g}" if m["noise_std"] > 0 else "-",
+            f"{m['ljung_box']['p_value']:.2g}",
             "diverged" if diverged else f"{run.get('rmse', float('nan')):.3g}",
             "-" if diverged else f"{run.get('fit_percent', float('nan')):.4g}",
             f"{t['substep_sensitivity']:.2g}",
