@@ -100,14 +100,21 @@ def _solve_batch(x0s, param, problems, groups, layout: Layout, options: tuple):
 
 
 @eqx.filter_jit
-def _positions(x, param, problems, groups, layout: Layout):
-    return _shooting.positions(x, param, problems, groups, layout)
+def _positions(x, param, problems, groups, layout: Layout, ends: bool = False):
+    return _shooting.positions(x, param, problems, groups, layout, ends)
 
 
 def predict(x, param: Parameterisation, problems, layout: Layout) -> list[np.ndarray]:
     """Each trial's simulated segments [segments, ticks + 1] at x, in one compiled call."""
     out = _positions(jnp.asarray(x), param, tuple(problems), _shooting.groups(problems), layout)
     return [np.asarray(p) for p in out]
+
+
+def predict_ends(x, param: Parameterisation, problems, layout: Layout) -> list[tuple]:
+    """`predict`, with each segment's end velocity [segments] beside its positions."""
+    groups = _shooting.groups(problems)
+    out = _positions(jnp.asarray(x), param, tuple(problems), groups, layout, True)
+    return [(np.asarray(p), np.asarray(v)) for p, v in out]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -99,6 +99,8 @@ def _metrics_table(document) -> Table:
         "RMSE",
         "relative error [%]",
         "Ljung-Box p (whiteness)",
+        "free-run fit [%]",
+        "free-run RMSE",
     ]
     rows = []
     for role, trials in (
@@ -117,9 +119,16 @@ def _metrics_table(document) -> Table:
                     _g(m.get("rmse")),
                     _g(m.get("relative_error_percent")),
                     _g(m.get("ljung_box", {}).get("p_value"), 3),
+                    _g(t.get("free_run", {}).get("fit_percent")),
+                    _g(t.get("free_run", {}).get("rmse")),
                 ]
             )
-    return Table(header, rows, caption="fit metrics of the simulated position")
+    return Table(
+        header,
+        rows,
+        caption="fit metrics of the simulated position: over the shooting "
+        "segments, and a free run of the whole trial from its fitted initial state",
+    )
 
 
 def all_warnings(document: Mapping[str, Any]) -> list[str]:
@@ -282,7 +291,14 @@ def model_report(
     )
     sections = [
         Section(
-            "Summary", [Paragraph(intro + "."), summary_table(document), _metrics_table(document)]
+            "Summary",
+            [
+                Paragraph(intro + "; " + document["adequacy"]["verdict"] + ".")
+                if document.get("adequacy", {}).get("verdict")
+                else Paragraph(intro + "."),
+                summary_table(document),
+                _metrics_table(document),
+            ],
         )
     ]
     warnings = all_warnings(document)

@@ -152,8 +152,12 @@ def _segment_delays(nuisances: list[dict], group: Group) -> Float[Array, " segme
     )
 
 
-def positions(x, param: Parameterisation, problems, groups_: tuple[Group, ...], layout: Layout):
-    """Every trial's simulated segments [segments, ticks + 1] at x (no derivatives)."""
+def positions(
+    x, param: Parameterisation, problems, groups_: tuple[Group, ...], layout: Layout,
+    ends: bool = False,
+):  # fmt: skip
+    """Every trial's simulated segments [segments, ticks + 1] at x (no derivatives); with
+    `ends`, (segments, end velocities [segments]) per trial."""
     shared, parts = split(x, param, layout)
     joint = joint_of(param.physical(shared), layout)
     out: list = [None] * len(problems)
@@ -169,15 +173,20 @@ def positions(x, param: Parameterisation, problems, groups_: tuple[Group, ...], 
             torque = delayed_torque(group.torque_window, delays, group.inputs.sample_period)
             inputs = dataclasses.replace(inputs, torque=torque)
 
-        position = jax.vmap(
-            lambda inputs, gravity, group=group: diffsim.simulate(
+        position, end = jax.vmap(
+            lambda inputs, gravity, group=group: _position_and_end(diffsim.simulate(
                 _segment_joint(joint, group, gravity), group.controller, inputs,
                 substeps=layout.substeps,
-            ).position
+            ))
         )(inputs, group.gravity)  # fmt: skip
         for i, first, count in group.members:
-            out[i] = position[first : first + count]
+            rows = slice(first, first + count)
+            out[i] = (position[rows], end[rows]) if ends else position[rows]
     return tuple(out)
+
+
+def _position_and_end(trajectory):
+    return trajectory.position, trajectory.velocity[-1]
 
 
 def _columns(p: int, base: int, problem: TrialProblem, n: int) -> np.ndarray:

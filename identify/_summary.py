@@ -12,7 +12,7 @@ from diffsim import SimulationError
 from . import _covariance, _metrics, _selection
 from ._data import TrialData
 from ._log_posterior import FitProblem
-from ._output_error import OutputErrorFit, TrialProblem, predict, split
+from ._output_error import OutputErrorFit, TrialProblem, predict_ends, split
 from ._parameters import Parameterisation
 from ._result import ModelFit
 from ._traces import fit_trace
@@ -71,16 +71,16 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
     correlation = cov / np.outer(denominator, denominator)
     std = {n: 0.0 for n in values}
     std.update(dict(zip(param.free, std_free.tolist(), strict=True)))
-    fine = predict(
+    fine = predict_ends(
         fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
     )
     trials = [
-        trial_report(t, p, np.asarray(b.position), f, z)
+        trial_report(t, p, np.asarray(b.position), f[0], z)
         for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
     ]
     slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
-    for r, p, b, f in zip(trials, problems, fit.blocks, fine, strict=True):
-        shift = slope * substep_shift(fit, p, b, f)[: len(param.free)]
+    for r, p, b, f, z in zip(trials, problems, fit.blocks, fine, parts, strict=True):
+        shift = slope * substep_shift(fit, p, b, f, z)[: len(param.free)]
         r["substep_bias"] = {
             n: 2 * float(abs(d)) / s for n, d, s in zip(param.free, shift, std_free, strict=True)
             if s > 0
@@ -118,18 +118,31 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
     )  # fmt: skip
 
 
-def substep_shift(fit: OutputErrorFit, problem: TrialProblem, blocks, fine) -> np.ndarray:
+def substep_shift(fit: OutputErrorFit, problem: TrialProblem, blocks, fine, z) -> np.ndarray:
     """The move of x [n] that refitting at twice the substeps would make because of this
     trial, by one Gauss-Newton step from the optimum: -H^+ J^T dr, dr the change of the
-    trial's weighted sample residuals (its continuity gaps left out). The integrator is first
-    order, so the fit's own discretisation error moves x by about twice this."""
+    trial's residual rows (samples and continuity gaps) when its segments are simulated at
+    twice the substeps (`fine`: positions and end velocities). The integrator is first order,
+    so the fit's own discretisation error moves x by about twice this."""
     n = fit.x.size
-    change = (np.asarray(fine) - np.asarray(blocks.position)) * np.asarray(problem.weight)
-    rows = np.zeros(np.asarray(blocks.residuals).shape)
-    rows[:, : change.shape[1]] = np.where(np.isfinite(change), change, 0.0)
+    position, end = (np.asarray(a) for a in fine)
+    coarse = np.asarray(blocks.position)
+    residuals = np.asarray(blocks.residuals)
+    samples = coarse.shape[1]
+    change = np.zeros(residuals.shape)
+    change[:, :samples] = (position - coarse) * np.asarray(problem.weight)
+    # Gaps: (segment k's end - segment k + 1's start) x weight; only the ends change.
+    wq, wv = float(problem.continuity_position), float(problem.continuity_velocity)
+    change[:-1, samples] = (position[:-1, -1] - coarse[:-1, -1]) * wq
+    starts = np.asarray(
+        jax.tree.map(np.asarray, problem).nuisance(np.asarray(z))["initial_velocity"]
+    )
+    end_coarse = residuals[:-1, samples + 1] / wv + starts[1:]
+    change[:-1, samples + 1] = (end[:-1] - end_coarse) * wv
+    change = np.where(np.isfinite(change), change, 0.0)
     g = np.zeros(n + 1)
     np.add.at(
-        g, np.asarray(blocks.columns), np.einsum("krp,kr->kp", np.asarray(blocks.blocks), rows)
+        g, np.asarray(blocks.columns), np.einsum("krp,kr->kp", np.asarray(blocks.blocks), change)
     )
     return -np.linalg.lstsq(fit.hessian, g[:n], rcond=1e-12)[0]
 
