@@ -49,7 +49,7 @@ from ._output_error import Layout, TrialProblem, fit_output_error, predict, spli
 from ._parameters import check_physical, parameterise, physical_names
 from ._result import IdentifyResult as IdentifyResult
 from ._result import ModelFit as ModelFit
-from ._starts import NESTS, check_start, nested_start, start_values
+from ._starts import DIP, NESTS, check_start, nested_start, start_values
 from ._summary import check_finite, summarise, trial_report
 from ._traces import response_trace
 
@@ -297,11 +297,7 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
                                        atol=options.tolerance, max_steps=options.max_steps)  # fmt: skip
         restarts.append(log)
     if nested is not None and nested.problem is not None:
-        inner = nested.problem
-        other = solve(nested_start(param, start, nested.values, inner.x[len(inner.param.free) :]))
-        better = bool(other.cost < fit.cost)
-        restarts.append({"start": nested.friction, "cost": float(other.cost), "accepted": better})
-        fit = other if better else fit
+        fit = _from_nested(solve, fit, param, start, nested, restarts)
     washboard = [n for n in _multistart.WASHBOARD if n in param.free]
     if washboard and options.restarts:
         fit, log = _multistart.descend(solve, fit, param, washboard)
@@ -310,6 +306,22 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
     summary = summarise(model, param, problems, layout, fit, data, start, fixed)
     summary.optimiser["restarts"] = restarts
     return dataclasses.replace(summary, x0=x0)
+
+
+def _from_nested(solve, fit, param, start, nested: ModelFit, log: list):
+    """The better of `fit` and a fit from the optimum of the nested model; where both end
+    above that optimum's cost, one from exactly the nested model (monotone: no higher)."""
+    inner = nested.problem
+    nuisance = inner.x[len(inner.param.free) :]
+    for dip in (DIP, 1.0):
+        other = solve(nested_start(param, start, nested.values, nuisance, dip))
+        better = bool(other.cost < fit.cost)
+        log.append({"start": nested.friction, "dip": dip, "cost": float(other.cost),
+                    "accepted": better})  # fmt: skip
+        fit = other if better else fit
+        if fit.cost <= nested.optimiser["cost"]:
+            break
+    return fit
 
 
 def _bootstrapped(fit: ModelFit, data, blocks, replicates: int, seed: int, options, say):

@@ -102,13 +102,15 @@ def nested_start(
     start: Mapping[str, float],
     nested_values: Mapping[str, float],
     nuisance: np.ndarray,
+    dip: float = DIP,
 ) -> np.ndarray:
     """x at the optimum of a nested model: its shared values and nuisance, the richer model's
-    extra terms where they make it the nested one (zero Coulomb; a small Stribeck dip)."""
+    extra terms where they make it (nearly) the nested one: zero Coulomb; static = `dip` x
+    coulomb (1: exactly the Coulomb model, where stribeck_velocity is inert)."""
     values = dict(start)
     values.update({n: v for n, v in nested_values.items() if n in values})
     if "coulomb" in param.free and "coulomb" not in nested_values:
         values["coulomb"] = 0.0  # softplus: the floor, a tiny positive value
     if "static" in param.free and "coulomb" in values:
-        values["static"] = DIP * values["coulomb"]
+        values["static"] = dip * values["coulomb"]
     return np.concatenate([param.internal(values), nuisance])

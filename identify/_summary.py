@@ -111,7 +111,7 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
         criteria=_selection.information_criteria(rss, n_data, n_total),
         warnings=warnings,
         optimiser={"method": "levenberg_marquardt", "status": fit.message,
-                   "success": fit.success, "iterations": fit.steps},
+                   "success": fit.success, "iterations": fit.steps, "cost": float(fit.cost)},
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
         covariance_robust=cov,
         uncertainty=method,

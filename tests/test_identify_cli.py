@@ -100,6 +100,12 @@ def test_refuses_to_overwrite_without_force(recording, model, capsys):
         (["--bounds", "damping=1:1"], "--bounds damping=1:1: LO must be below HI"),
         (["--bounds", "damping=0:1", "--fix", "damping=0.5"], "both fixed and bounded"),
         (["--bounds", "mass=0:1"], "--bounds mass: unknown parameter 'mass'"),
+        (["--start", "mass=1"], "--start mass: unknown parameter 'mass'"),
+        (["--start", "damping=-1"], "--start damping=-1: "),
+        (["--start", "damping=1", "--fix", "damping=1"], "--start damping=1: damping is fixed"),
+        (["--start", "static=1"], "--start static: no parameter of the coulomb fit"),
+        (["--multistart", "-1"], "--multistart -1: give a whole number"),
+        (["--substeps", "0"], "--substeps 0: give a whole number >= 1"),
     ],
 )
 def test_bad_options_exit_2_naming_the_problem_and_write_nothing(

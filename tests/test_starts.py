@@ -1,0 +1,94 @@
+"""Where fits start: a user's guesses (`start=`), a batched multi-start that equals its loop,
+and nested friction models that never end above the simpler one."""
+
+import jax
+import numpy as np
+import pytest
+
+import diffsim as ds
+from identify import FitOptions, identify, trial_data
+from identify import _identify as I
+from identify import _multistart as M
+from identify import _output_error as O
+from identify._parameters import parameterise
+from identify._starts import NESTS, start_values
+
+TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3}
+
+
+@pytest.fixture(scope="module")
+def chirp():
+    joint = ds.Joint(**TRUTH, friction="coulomb")
+    inputs = ds.torque_chirp(duration=2.0, rate=500.0, f1=8.0, amplitude=1.0)
+    trajectory = ds.simulate(
+        joint, ds.controllers.Playback(), inputs, substeps=10,
+        sensor=ds.Sensor.encoder(16384, noise_std=1e-4), key=jax.random.PRNGKey(0),
+    )  # fmt: skip
+    channels = {
+        "position": ds.Channel(np.asarray(trajectory.measured_position), "rad"),
+        "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
+    }
+    return ds.Trial("chirp", "chirp", "rotary", np.asarray(inputs.time), channels)
+
+
+def _problem(chirp, model="coulomb"):
+    data = [trial_data(chirp)]
+    names = I._names(model, data, "rotary")
+    start = start_values(model, names, data, {}, None)
+    param = parameterise(names, start)
+    problems = tuple(I._problems(data, "rotary", FitOptions(), False))
+    layout = I._layout(model, "rotary", data, FitOptions(), problems)
+    x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
+    return param, problems, layout, x0, start
+
+
+def test_sobol_starts_stay_within_the_spread_and_keep_the_signed_terms(chirp):
+    param, _, _, x0, start = _problem(chirp)
+    starts = M.sobol_starts(param, x0, 8, seed=1)
+    k = len(param.free)
+    assert starts.shape == (8, x0.size) and np.all(starts[:, k:] == x0[k:])
+    values = [param.values(s[:k]) for s in starts]
+    for name, kind in zip(param.free, param.kinds, strict=True):
+        column = np.array([v[name] for v in values])
+        if kind == "linear":  # offset: the data pin it, the search leaves it
+            assert np.allclose(column, start[name])
+        else:
+            ratio = np.log(column / start[name]) / np.log(M.SPREAD)
+            assert np.all(np.abs(ratio) <= 1 + 1e-9) and np.ptp(ratio) > 0.5, name
+
+
+def test_the_batched_solve_equals_a_loop_of_single_solves(chirp):
+    param, problems, layout, x0, _ = _problem(chirp)
+    starts = M.sobol_starts(param, x0, 3, seed=0)
+    solve = {"rtol": 1e-6, "atol": 1e-2, "max_steps": 60}
+    best, costs, converged = O.fit_output_error_batch(starts, param, problems, layout, **solve)
+    singles = [O.fit_output_error(s, param, problems, layout, **solve) for s in starts]
+    np.testing.assert_allclose(costs, [f.cost for f in singles], rtol=1e-9)
+    assert list(converged) == [f.success for f in singles]
+    i = int(np.argmin(costs))
+    np.testing.assert_allclose(best.x, singles[i].x, rtol=1e-8, atol=1e-10)
+    assert best.cost == pytest.approx(singles[i].cost, rel=1e-12)
+
+
+def test_a_richer_nested_model_never_ends_with_a_higher_cost(chirp):
+    data = [trial_data(chirp)]
+    setup = I._Setup("rotary", {}, {}, {}, FitOptions(), False, 0)
+    fits = {}
+    for model in ("viscous", "coulomb", "stribeck"):
+        fits[model] = I._fit_model(model, data, setup, nested=fits.get(NESTS.get(model, "")))
+    cost = {m: f.optimiser["cost"] for m, f in fits.items()}
+    assert cost["coulomb"] <= cost["viscous"] * (1 + 1e-9)
+    assert cost["stribeck"] <= cost["coulomb"] * (1 + 1e-9)
+    # Each richer fit was also started from the simpler optimum, and says so.
+    for model in ("coulomb", "stribeck"):
+        log = [r for r in fits[model].optimiser["restarts"] if r.get("start") == NESTS[model]]
+        assert 1 <= len(log) <= 2
+
+
+def test_a_given_start_is_where_the_fit_starts(chirp):
+    result = identify([chirp], friction="viscous", start={"damping": 2.0, "inertia": 0.2})
+    assert result.chosen.start["damping"] == 2.0 and result.chosen.start["inertia"] == 0.2
+    with pytest.raises(ds.InputError, match="^start static: no parameter of the viscous fit"):
+        identify([chirp], friction="viscous", start={"static": 1.0})
+    with pytest.raises(ds.InputError, match="^start damping=1: damping is fixed"):
+        identify([chirp], friction="viscous", start={"damping": 1.0}, fix={"damping": 1.0})
