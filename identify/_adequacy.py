@@ -44,9 +44,9 @@ from diffsim._units import role_unit
 
 from . import _metrics
 from ._data import TrialData
-from ._output_error import joint_of
-from ._problem import trial_joint
 from ._result import ModelFit
+from .lsq._output_error import joint_of
+from .lsq._problem import trial_joint
 
 FREE_RUN_FIT = 90.0  # [%] least free-run fit of a model that describes its trial
 RESIDUAL_RATIO = 3.0  # most residual RMS / noise estimate

@@ -38,20 +38,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from diffsim import InputError, Trial
-from diffsim._model import terms_for
+from diffsim.documents.model import terms_for
 
-from . import _adequacy, _bootstrap, _multistart, _selection
+from . import _adequacy, _selection
 from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
-from ._frequency_response import fit_first_order, frequency_response
 from ._options import FitOptions
-from ._output_error import Layout, TrialProblem, fit_output_error, predict, split, trial_problem
 from ._parameters import check_physical, parameterise, physical_names
 from ._result import IdentifyResult as IdentifyResult
 from ._result import ModelFit as ModelFit
-from ._starts import DIP, NESTS, check_start, nested_start, start_values
-from ._summary import check_finite, summarise, trial_report
 from ._traces import response_trace
+from .initial._frequency_response import fit_first_order, frequency_response
+from .initial._starts import DIP, NESTS, check_start, nested_start, start_values
+from .lsq import _bootstrap, _multistart
+from .lsq._output_error import Layout, TrialProblem, fit_output_error, predict, split, trial_problem
+from .lsq._summary import check_finite, summarise, trial_report
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none

@@ -9,7 +9,7 @@ import numpy as np
 
 import diffsim
 
-from ._log_posterior import FitProblem
+from .bayes._log_posterior import FitProblem
 
 
 @dataclasses.dataclass(frozen=True)

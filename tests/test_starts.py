@@ -8,10 +8,10 @@ import pytest
 import diffsim as ds
 from identify import FitOptions, identify, trial_data
 from identify import _identify as I
-from identify import _multistart as M
-from identify import _output_error as O
 from identify._parameters import parameterise
-from identify._starts import NESTS, start_values
+from identify.initial._starts import NESTS, start_values
+from identify.lsq import _multistart as M
+from identify.lsq import _output_error as O
 
 TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3}
 

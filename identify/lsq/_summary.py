@@ -9,13 +9,14 @@ import numpy as np
 
 from diffsim import SimulationError
 
-from . import _covariance, _metrics, _selection
-from ._data import TrialData
-from ._log_posterior import FitProblem
+from .. import _metrics, _selection
+from .._data import TrialData
+from .._parameters import Parameterisation
+from .._result import ModelFit
+from .._traces import fit_trace
+from ..bayes._log_posterior import FitProblem
+from . import _covariance
 from ._output_error import OutputErrorFit, TrialProblem, predict_ends, split
-from ._parameters import Parameterisation
-from ._result import ModelFit
-from ._traces import fit_trace
 
 
 def check_finite(fit: OutputErrorFit, param: Parameterisation, data, where: str):

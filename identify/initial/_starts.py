@@ -10,9 +10,9 @@ import numpy as np
 
 from diffsim import InputError
 
-from ._data import local_states, noise_scale
+from .._data import local_states, noise_scale
+from .._parameters import Parameterisation, check_physical
 from ._equation_error import default_cutoff, equation_error, speed_noise
-from ._parameters import Parameterisation, check_physical
 
 # A model that contains another starts from that one's optimum too (Stribeck is Coulomb at
 # static = coulomb, Coulomb is viscous at coulomb = 0), when that one was fitted first

@@ -39,8 +39,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import scipy.stats
 
+from .._parameters import Parameterisation
 from ._output_error import fit_output_error_batch
-from ._parameters import Parameterisation
 
 # Parameters whose cost is a washboard (restarted along), where free.
 WASHBOARD = ("stribeck_velocity",)
