@@ -29,6 +29,7 @@ def swings():
     return [_swing(0, 1.0)], [_swing(1, 0.6)]
 
 
+@pytest.mark.slow
 def test_a_right_model_runs_freely_at_the_noise_and_says_it_describes_every_trial(swings):
     fitted, held_out = swings
     # 20 substeps: at 10 the step would bias gravity by 0.7 std (3.3 at 2e-4 rad of noise).
@@ -59,6 +60,7 @@ def test_a_wrong_model_is_named_with_its_reason_and_the_final_line_says_so(swing
     assert result.status.startswith(result.chosen.optimiser["status"])
 
 
+@pytest.mark.slow
 def test_the_step_bias_estimate_predicts_the_refit_at_twice_the_substeps(swings):
     fitted, _ = swings
     coarse = identify(fitted, friction="coulomb", options=FitOptions(substeps=1, restarts=False))

@@ -69,6 +69,11 @@ def test_writes_a_model_that_load_model_reads_with_the_truth_inside(model):
     assert 0 <= trial["metrics"]["ljung_box"]["p_value"] <= 1
     assert doc["optimiser"]["iterations"] > 0 and doc["optimiser"]["status"]
     assert "chirp" in doc["frequency_response"]
+    # A free run of the whole trial beside the segments; the verdict beside the status.
+    run = trial["free_run"]
+    assert run["rmse"] > 0 and run["fit_percent"] <= trial["metrics"]["fit_percent"] + 1e-9
+    assert doc["adequacy"]["verdict"] and set(doc["adequacy"]["thresholds"]) == {
+        "free_run_fit_percent", "residual_ratio", "substep_bias_std"}  # fmt: skip
 
 
 def test_refuses_to_overwrite_without_force(recording, model, capsys):

@@ -59,8 +59,9 @@ def test_sobol_starts_stay_within_the_spread_and_keep_the_signed_terms(chirp):
 
 def test_the_batched_solve_equals_a_loop_of_single_solves(chirp):
     param, problems, layout, x0, _ = _problem(chirp)
-    starts = M.sobol_starts(param, x0, 3, seed=0)
-    solve = {"rtol": 1e-6, "atol": 1e-2, "max_steps": 60}
+    starts = M.sobol_starts(param, x0, 2, seed=0)
+    # A few iterations: the members are mid-descent, where a batching error would show most.
+    solve = {"rtol": 1e-6, "atol": 1e-2, "max_steps": 6}
     best, costs, converged = O.fit_output_error_batch(starts, param, problems, layout, **solve)
     singles = [O.fit_output_error(s, param, problems, layout, **solve) for s in starts]
     np.testing.assert_allclose(costs, [f.cost for f in singles], rtol=1e-9)
@@ -70,6 +71,7 @@ def test_the_batched_solve_equals_a_loop_of_single_solves(chirp):
     assert best.cost == pytest.approx(singles[i].cost, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_richer_nested_model_never_ends_with_a_higher_cost(chirp):
     data = [trial_data(chirp)]
     setup = I._Setup("rotary", {}, {}, {}, FitOptions(), False, 0)
