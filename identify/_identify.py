@@ -48,11 +48,12 @@ from ._parameters import check_physical, parameterise, physical_names
 from ._result import IdentifyResult as IdentifyResult
 from ._result import ModelFit as ModelFit
 from ._traces import response_trace
+from .bayes._log_posterior import FitProblem
 from .initial._frequency_response import fit_first_order, frequency_response
 from .initial._starts import DIP, NESTS, check_start, nested_start, start_values
 from .lsq import _bootstrap, _multistart
-from .lsq._output_error import Layout, TrialProblem, fit_output_error, predict, split, trial_problem
-from .lsq._summary import check_finite, summarise, trial_report
+from .lsq._output_error import Layout, TrialProblem, fit_output_error, split, trial_problem
+from .lsq._summary import check_finite, substep_check, summarise, trial_report
 
 MODELS = ("viscous", "coulomb", "stribeck", "lugre")
 _FTOL = 1e-6  # relative cost decrease below which a Levenberg-Marquardt step counts as none
@@ -147,6 +148,7 @@ def identify(
         else:
             blocks = [max(1, round(bootstrap_block / t.sample_period)) for t in data]
         chosen = _bootstrapped(chosen, data, blocks, bootstrap, seed, options, say)
+    chosen = _substeps(chosen, setup)
     validation = []
     for t in held_out:
         say(f"validating on {t.name}")
@@ -309,6 +311,15 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
     return dataclasses.replace(summary, x0=x0)
 
 
+def _substeps(fit: ModelFit, setup: _Setup) -> ModelFit:
+    """The chosen fit's trial reports with the step's effect on them (`substep_check`)."""
+    p = fit.problem
+    options = setup.options
+    at = fit_output_error(p.x, p.param, p.problems, p.layout, rtol=_FTOL,
+                          atol=options.tolerance, max_steps=0)  # fmt: skip  # same program
+    return dataclasses.replace(fit, trials=substep_check(at, p, fit.trials, fit.std))
+
+
 def _from_nested(solve, fit, param, start, nested: ModelFit, log: list):
     """The better of `fit` and a fit from the optimum of the nested model; where both end
     above that optimum's cost, one from exactly the nested model (monotone: no higher)."""
@@ -365,9 +376,7 @@ def _validate(chosen: ModelFit, t: TrialData, setup: _Setup) -> dict:
     )  # fmt: skip
     check_finite(fit, param, [t], "validating the identified model")
     _, parts = split(fit.x, param, layout)
-    fine = predict(
-        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
-    )
-    report = trial_report(t, problems[0], np.asarray(fit.blocks[0].position), fine[0], parts[0])
+    report = trial_report(t, problems[0], np.asarray(fit.blocks[0].position), parts[0])
     report.pop("_errors")
-    return report
+    problem = FitProblem(param, tuple(problems), layout, np.asarray(fit.x))
+    return substep_check(fit, problem, [report])[0]

@@ -72,20 +72,10 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
     correlation = cov / np.outer(denominator, denominator)
     std = {n: 0.0 for n in values}
     std.update(dict(zip(param.free, std_free.tolist(), strict=True)))
-    fine = predict_ends(
-        fit.x, param, problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
-    )
     trials = [
-        trial_report(t, p, np.asarray(b.position), f[0], z)
-        for t, p, b, f, z in zip(data, problems, fit.blocks, fine, parts, strict=True)
+        trial_report(t, p, np.asarray(b.position), z)
+        for t, p, b, z in zip(data, problems, fit.blocks, parts, strict=True)
     ]
-    slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
-    for r, p, b, f, z in zip(trials, problems, fit.blocks, fine, parts, strict=True):
-        shift = slope * substep_shift(fit, p, b, f, z)[: len(param.free)]
-        r["substep_bias"] = {
-            n: 2 * float(abs(d)) / s for n, d, s in zip(param.free, shift, std_free, strict=True)
-            if s > 0
-        }  # fmt: skip
     rss = float(sum(np.sum(np.square(r["_errors"])) for r in trials))
     for r in trials:
         r.pop("_errors")
@@ -148,14 +138,13 @@ def substep_shift(fit: OutputErrorFit, problem: TrialProblem, blocks, fine, z) -
     return -np.linalg.lstsq(fit.hessian, g[:n], rcond=1e-12)[0]
 
 
-def trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict:
-    """Metrics, trace and substep check of one trial from its simulated segments (at the fit's
-    substeps and at twice as many)."""
+def trial_report(t: TrialData, problem: TrialProblem, segments, z) -> dict:
+    """Metrics and trace of one trial from its simulated segments."""
     nuisance = jax.tree.map(np.asarray, problem).nuisance(np.asarray(z))  # numpy, no dispatch
     offset = float(nuisance["position_offset"])
     predicted = _unsegment(segments, len(t)) + offset
     noise = float(problem.noise)
-    report = {
+    return {
         "name": t.name,
         "kind": t.kind,
         "samples": len(t),
@@ -169,9 +158,32 @@ def trial_report(t: TrialData, problem: TrialProblem, segments, fine, z) -> dict
         "_errors": (t.position - predicted) / noise,
         "trace": fit_trace(t.position, predicted, t.sample_period),
     }
-    change = _unsegment(fine, len(t)) + offset - predicted
-    report["substep_sensitivity"] = float(np.sqrt(np.mean(change**2))) / noise
-    return report
+
+
+def substep_check(fit: OutputErrorFit, problem: FitProblem, reports, std=None) -> list[dict]:
+    """`reports` with each trial's `substep_sensitivity` (the RMS change of its simulated
+    position, in noise std, at twice the substeps) and, given the parameters' `std`, its
+    `substep_bias` (name -> the bias the step puts on it, in std; `substep_shift`). One
+    simulation at twice the substeps, for the chosen model only."""
+    param, layout = problem.param, problem.layout
+    fine = predict_ends(
+        fit.x, param, problem.problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
+    )
+    shared, parts = split(fit.x, param, layout)
+    slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
+    out = []
+    for r, p, b, f, z in zip(reports, problem.problems, fit.blocks, fine, parts, strict=True):
+        n = r["samples"]
+        change = _unsegment(f[0], n) - _unsegment(np.asarray(b.position), n)
+        r = dict(r, substep_sensitivity=float(np.sqrt(np.mean(change**2))) / float(p.noise))
+        if std is not None:
+            shift = slope * substep_shift(fit, p, b, f, z)[: len(param.free)]
+            r["substep_bias"] = {
+                name: 2 * float(abs(d)) / std[name]
+                for name, d in zip(param.free, shift, strict=True) if std.get(name, 0) > 0
+            }  # fmt: skip
+        out.append(r)
+    return out
 
 
 def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
