@@ -94,3 +94,35 @@ def test_a_given_start_is_where_the_fit_starts(chirp):
         identify([chirp], friction="viscous", start={"static": 1.0})
     with pytest.raises(ds.InputError, match="^start damping=1: damping is fixed"):
         identify([chirp], friction="viscous", start={"damping": 1.0}, fix={"damping": 1.0})
+
+
+SWING = {"inertia": 0.27859, "damping": 0.4169, "coulomb": 0.31, "static": 0.52,
+         "stribeck_velocity": 0.06, "gravity": 6.99453}  # fmt: skip  # issue 14's sw.json
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_a_multistart_recovers_the_issues_free_swing_from_a_far_start(factor):
+    # `diffsim simulate --model sw.json --trial free_swing --initial-position 1.18683
+    # --duration 6 --counts 360448 --substeps 20 --seed 3`, fitted from `factor` x the truth.
+    from diffsim._synthetic import synthetic_recording
+    from diffsim.documents.model import parse_model
+
+    document = {"version": 1, "joint": "rotary", "friction": "stribeck",
+                "parameters": {n: {"value": v} for n, v in SWING.items()},
+                "sensor": {"resolution": 2 * np.pi / 360448}}  # fmt: skip
+    options = {"duration": 6.0, "initial_position": 1.18683}
+    trials = synthetic_recording(parse_model(document), ["free_swing"], seed=3, substeps=20,
+                                 options=options).trials  # fmt: skip
+    start = {n: factor * v for n, v in SWING.items() if n != "inertia"}
+    fix = {"inertia": SWING["inertia"]}
+    alone = identify(trials, friction="stribeck", fix=fix, start=start)
+    found = identify(trials, friction="stribeck", fix=fix, start=start,
+                     options=FitOptions(multistart=16))  # fmt: skip
+    for name in ("damping", "coulomb", "static", "stribeck_velocity", "gravity"):
+        assert found.values[name] == pytest.approx(SWING[name], rel=0.01), name
+    assert found.adequacy["adequate"]
+    # From the far start alone the fit ends elsewhere (2x: damping +116 %, 31 % free-run
+    # fit; 0.5x: stribeck_velocity +311 %, 93.7 %): the adequacy check must say so.
+    assert found.chosen.optimiser["cost"] < alone.chosen.optimiser["cost"]
+    assert not alone.adequacy["adequate"]
