@@ -45,6 +45,7 @@ from ._data import TrialData, check_joint, local_states, noise_scale, trial_data
 from ._data import window as cut
 from ._options import FitOptions
 from ._parameters import check_physical, parameterise, physical_names
+from ._release import released
 from ._result import IdentifyResult as IdentifyResult
 from ._result import ModelFit as ModelFit
 from ._traces import response_trace
@@ -120,6 +121,9 @@ def identify(
     if window is not None:
         data = [cut(t, *window) for t in data]
         held_out = [cut(t, *window) for t in held_out]
+    else:  # a free swing from its release on (what is cut is said in its notes)
+        data = [released(t) for t in data]
+        held_out = [released(t) for t in held_out]
     joint = check_joint(data + held_out)
     notes = _notes(data, fix or {})
     response = {}
@@ -142,6 +146,9 @@ def identify(
         say(f"fitting {model} friction")
         fits[model] = _fit_model(model, data, setup, nested=fits.get(NESTS.get(model, "")))
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
+    # What was done to the recorded trials (resampled, cut at a release) or left unused.
+    trial_notes = [n for t in data + held_out for n in t.notes]
+    chosen = dataclasses.replace(chosen, warnings=[*trial_notes, *chosen.warnings])
     if bootstrap:
         if bootstrap_block is None:
             blocks = [max(1, b) for b in chosen.uncertainty["bandwidth"].values()]
@@ -171,7 +178,9 @@ def identify(
 def _check(friction, fix, bounds, start, bootstrap, bootstrap_block, delay) -> None:
     """`InputError` naming the argument for what no fit can use (before any trial is read)."""
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 0:
-        raise InputError(f"bootstrap {bootstrap!r}: give a whole number of refits >= 0")
+        raise InputError(
+            f"bootstrap {bootstrap!r}: give a whole number of refits >= 0", parameter="bootstrap"
+        )
     if bootstrap == 1:
         raise InputError("bootstrap 1: a spread needs at least 2 refits (100s are usual)")
     if bootstrap_block is not None and not bootstrap_block > 0:
@@ -252,7 +261,9 @@ def _problems(data, joint, options, delay, *, offsets=True) -> list[TrialProblem
                 segment_ticks=ticks,
                 position_offset=offsets and t.gravity and t.name != first_gravity,
                 # A delay shows only where a recorded torque drives the joint open loop.
-                delay=bool(delay and t.forced and not t.closed_loop and np.ptp(t.torque) > 0),
+                delay=bool(
+                    delay and t.torque is not None and not t.closed_loop and np.ptp(t.torque) > 0
+                ),
             )
         )
     return problems

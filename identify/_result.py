@@ -33,6 +33,10 @@ class ModelFit:
     # Robust to autocorrelated residuals (`_covariance.robust`); what std and ci95 use.
     covariance_robust: np.ndarray | None = None
     uncertainty: dict = dataclasses.field(default_factory=dict)  # which estimator, bandwidths
+    # The delete-one-segment jackknife (`_covariance.segment_jackknife`) and the HAC alone,
+    # physical units; covariance_robust is the HAC widened to the jackknife (`widened`).
+    covariance_jackknife: np.ndarray | None = None
+    covariance_hac: np.ndarray | None = None
     # Where the fit started (unconstrained, nuisance zero), where bootstrap refits start.
     x0: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
     # name -> {std, bias, corrected, ci95} of the residual bootstrap (`_bootstrap`), if run.

@@ -3,11 +3,15 @@
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
 `identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
-The moves are emcee's differential-evolution mixture (DEMove 0.8, DESnookerMove 0.2, as
+The moves are a differential-evolution mixture (emcee's DEMove 0.8, a snooker move 0.2, as
 emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
 steps, 3 dimensions, 32 walkers), so a third of the steps for the same effective samples;
-`moves="stretch"` keeps emcee's default. Diagnostics follow emcee's documentation:
+`moves="stretch"` keeps emcee's default. The snooker move is `SnookerMove` here, not emcee's
+`DESnookerMove`: emcee 3.1.6's projects on delta / sqrt(|delta|), not the unit vector, and takes
+half the Metropolis factor (|q - z| / |s - z|)^(d - 1) (fixed upstream in dfm/emcee#531, not
+released): it does not keep the target, and narrowed a Student-t posterior's std by 5 % at
+32 x 4000 steps (issue 19), 5 times the Monte Carlo error. Diagnostics follow emcee's documentation:
 
 - acceptance fraction of each walker (0.2 to 0.5 is healthy);
 - integrated autocorrelation time tau of each parameter (`emcee.autocorr.integrated_time`,
@@ -129,7 +133,7 @@ def diagnose(
         warnings.append(
             f"the chain ({steps} steps) is shorter than {MIN_TAUS} autocorrelation times "
             f"(tau = {finite[worst]:.1f} steps for {names[worst]}): its estimates, tau included, "
-            f"are not reliable; run longer (--steps {need}, or --steps auto)"
+            f"are not reliable; run longer (steps={need}, or steps='auto')"
         )
     acceptance = accepted / max(steps, 1)
     if np.mean(acceptance) < 0.1 or np.mean(acceptance) > 0.7:
@@ -215,8 +219,9 @@ def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
     if str(data["fingerprint"]) != _fingerprint(names, walkers):
         raise InputError(
             f"the checkpoint was written for another problem ({data['fingerprint']}), not "
-            f"{_fingerprint(names, walkers)}; drop --resume (or match --walkers) to start anew",
+            f"{_fingerprint(names, walkers)}; drop resume (or match walkers) to start anew",
             path=path,
+            parameter=("resume", "walkers"),
         )
     backend = emcee.backends.Backend()
     steps, nwalkers, ndim = data["chain"].shape
@@ -271,12 +276,12 @@ def run_chain(
     walkers, ndim = initial.shape
     auto = steps == "auto"
     if not auto and (not isinstance(steps, int) or steps < 1):
-        raise InputError(f"--steps {steps!r} must be a positive integer or 'auto'")
+        raise InputError(f"steps {steps!r} must be a positive integer or 'auto'", parameter="steps")
     path = None if checkpoint is None else Path(checkpoint)
     backend = None
     if resume:
         if path is None:
-            raise InputError("--resume needs a checkpoint file")
+            raise InputError("resume needs a checkpoint file", parameter=("resume", "checkpoint"))
         backend = read_checkpoint(path, names, walkers)
         say(f"resuming {backend.iteration} steps from {path}")
     sampler = emcee.EnsembleSampler(
@@ -321,7 +326,7 @@ def run_chain(
                 write_checkpoint(path, sampler.backend, names, seed)
                 say(
                     f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with --resume"
+                    "continue with resume"
                 )
             raise
     if path is not None:
@@ -329,7 +334,7 @@ def run_chain(
     chain = sampler.get_chain()
     tau, burn, thin, ess, warnings = diagnose(chain, sampler.backend.accepted, names)
     if auto and not converged:
-        warnings.append(f"--steps auto stopped at the limit of {max_steps} steps before 50 tau")
+        warnings.append(f"steps='auto' stopped at the limit of {max_steps} steps before 50 tau")
     if not auto:
         converged = not any("autocorrelation times" in w for w in warnings)
     return Chain(
@@ -347,11 +352,37 @@ def run_chain(
     )
 
 
+class SnookerMove(emcee.moves.RedBlueMove):
+    """ter Braak and Vrugt's (2008) snooker update: along the line through the walker s and a
+    random walker z of the complement, by gamma times the projection of the difference of two
+    more on that line's unit vector e; accepted with the factor (|q - z| / |s - z|)^(d - 1)."""
+
+    def __init__(self, gamma: float = 1.7):
+        self.gamma = gamma
+        super().__init__(nsplits=4)
+
+    def get_proposal(self, s, c, random):
+        walkers, ndim = s.shape
+        sizes = list(map(len, c))
+        q = np.empty_like(s)
+        log_factor = np.empty(walkers, dtype=np.float64)
+        for i in range(walkers):
+            w = np.array([c[j][random.randint(sizes[j])] for j in range(3)])
+            random.shuffle(w)
+            z, z1, z2 = w
+            delta = s[i] - z
+            norm = np.linalg.norm(delta)
+            e = delta / norm
+            q[i] = s[i] + self.gamma * e * np.dot(e, z1 - z2)
+            log_factor[i] = (ndim - 1.0) * (np.log(np.linalg.norm(q[i] - z)) - np.log(norm))
+        return q, log_factor
+
+
 def _moves(name: str):
     if name == "stretch":
         return None
     if name == "de":
-        return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+        return [(emcee.moves.DEMove(), 0.8), (SnookerMove(), 0.2)]
     raise ValueError(f"moves {name!r} is not 'de' or 'stretch'")
 
 

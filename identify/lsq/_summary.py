@@ -15,7 +15,7 @@ from .._parameters import Parameterisation
 from .._result import ModelFit
 from .._traces import fit_trace
 from ..bayes._log_posterior import FitProblem
-from . import _covariance
+from . import _covariance, _heterogeneity
 from ._output_error import OutputErrorFit, TrialProblem, predict_ends, split
 
 
@@ -47,17 +47,23 @@ def _covariances(fit: OutputErrorFit, param: Parameterisation, dof: int, names: 
     d = param.jacobian(fit.x[:k]) if k else np.zeros(0)
     to_physical = np.outer(d, d)
     plain = _covariance.gauss_newton(fit.hessian, fit.cost, dof)[:k, :k] * to_physical
-    robust, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    hac, lags = _covariance.robust(fit.hessian, fit.blocks, k)
+    jackknife, segments = _covariance.segment_jackknife(fit.hessian, fit.blocks, k)
+    robust = _covariance.widened(hac, jackknife)
     safe = np.where(d != 0, d, 1.0)
     method = {
-        "estimator": "hac",
+        "estimator": "hac+segment_jackknife",
         "std": "covariance_robust",
         "covariance": "Gauss-Newton sigma^2 (J^T J)^-1, white residuals assumed",
-        "covariance_robust": "HAC sandwich H^-1 Omega H^-1, Parzen kernel, per-trial "
-        "bandwidth from Sokal's automatic window of the influence series",
+        "covariance_robust": "HAC sandwich H^-1 Omega H^-1 (Parzen kernel, per-trial "
+        "bandwidth from Sokal's automatic window of the influence series), each parameter's "
+        "variance raised to the delete-one-segment jackknife's where that is larger, the HAC "
+        "correlations kept (tests/test_interval_coverage.py measures why)",
         "bandwidth": dict(zip(names, lags, strict=True)),
+        "jackknife_segments": segments,
     }
-    return plain, robust * to_physical, fit.hessian[:k, :k] / np.outer(safe, safe), method
+    fisher = fit.hessian[:k, :k] / np.outer(safe, safe)
+    return plain, robust * to_physical, fisher, method, (jackknife * to_physical, hac * to_physical)
 
 
 def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelFit:
@@ -66,7 +72,9 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
     values = param.values(shared)
     n_data = sum(len(t) for t in data)
     n_total = int(fit.x.size)
-    plain, cov, fisher, method = _covariances(fit, param, n_data - n_total, [t.name for t in data])
+    plain, cov, fisher, method, jackknife = _covariances(
+        fit, param, n_data - n_total, [t.name for t in data]
+    )
     std_free = np.sqrt(np.clip(np.diag(cov), 0, None))
     denominator = np.where(std_free > 0, std_free, 1.0)
     correlation = cov / np.outer(denominator, denominator)
@@ -80,6 +88,8 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
     for r in trials:
         r.pop("_errors")
     warnings = _selection.identifiability_warnings(param.free, correlation, fisher)
+    names = [t.name for t in data]
+    warnings += _heterogeneity.check(fit.hessian, fit.blocks, param, np.asarray(fit.x), names)
     if "stribeck_velocity" in param.free:
         i = param.free.index("stribeck_velocity")
         if std_free[i] > 0.5 * values["stribeck_velocity"]:
@@ -106,6 +116,8 @@ def summarise(model, param, problems, layout, fit, data, start, fixed) -> ModelF
         problem=FitProblem(param, tuple(problems), layout, np.asarray(fit.x)),
         covariance_robust=cov,
         uncertainty=method,
+        covariance_jackknife=jackknife[0],
+        covariance_hac=jackknife[1],
     )  # fmt: skip
 
 
@@ -150,6 +162,7 @@ def trial_report(t: TrialData, problem: TrialProblem, segments, z) -> dict:
         "samples": len(t),
         "segments": problem.segments,
         "gravity": t.gravity,
+        "start": t.start,
         "initial_position": float(nuisance["initial_position"][0]),
         "initial_velocity": float(nuisance["initial_velocity"][0]),
         "position_offset": offset,
