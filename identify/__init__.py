@@ -26,6 +26,7 @@ _EXPORTS = {
     "IdentifyResult": "._identify",
     "ModelFit": "._identify",
     "identify": "._identify",
+    "FitOptions": "._options",
     "fit_metrics": "._metrics",
     "fit_percent": "._metrics",
     "ljung_box": "._metrics",

@@ -69,6 +69,11 @@ def test_writes_a_model_that_load_model_reads_with_the_truth_inside(model):
     assert 0 <= trial["metrics"]["ljung_box"]["p_value"] <= 1
     assert doc["optimiser"]["iterations"] > 0 and doc["optimiser"]["status"]
     assert "chirp" in doc["frequency_response"]
+    # A free run of the whole trial beside the segments; the verdict beside the status.
+    run = trial["free_run"]
+    assert run["rmse"] > 0 and run["fit_percent"] <= trial["metrics"]["fit_percent"] + 1e-9
+    assert doc["adequacy"]["verdict"] and set(doc["adequacy"]["thresholds"]) == {
+        "free_run_fit_percent", "residual_ratio", "substep_bias_std"}  # fmt: skip
 
 
 def test_refuses_to_overwrite_without_force(recording, model, capsys):
@@ -100,6 +105,12 @@ def test_refuses_to_overwrite_without_force(recording, model, capsys):
         (["--bounds", "damping=1:1"], "--bounds damping=1:1: LO must be below HI"),
         (["--bounds", "damping=0:1", "--fix", "damping=0.5"], "both fixed and bounded"),
         (["--bounds", "mass=0:1"], "--bounds mass: unknown parameter 'mass'"),
+        (["--start", "mass=1"], "--start mass: unknown parameter 'mass'"),
+        (["--start", "damping=-1"], "--start damping=-1: "),
+        (["--start", "damping=1", "--fix", "damping=1"], "--start damping=1: damping is fixed"),
+        (["--start", "static=1"], "--start static: no parameter of the coulomb fit"),
+        (["--multistart", "-1"], "--multistart -1: give a whole number"),
+        (["--substeps", "0"], "--substeps 0: give a whole number >= 1"),
     ],
 )
 def test_bad_options_exit_2_naming_the_problem_and_write_nothing(

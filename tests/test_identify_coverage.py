@@ -17,7 +17,7 @@ import pytest
 import diffsim as ds
 from diffsim._synthetic import synthetic_recording
 from diffsim.documents.model import Model
-from identify import identify
+from identify import FitOptions, identify
 from identify._parameters import parameterise
 from identify.lsq import _multistart as M
 from identify.lsq import _output_error as O
@@ -80,7 +80,7 @@ def test_one_fit_ends_where_a_fit_from_the_truth_ends():
     # With a whole step of friction applied against the end velocity, seed 0's fit stopped
     # one rung of a washboard away (stribeck_velocity 9 % low), and fits started at the truth
     # slid 5 to 15 std to a neighbouring rung.
-    single = identify(_recordings(0), friction="stribeck", restarts=False)
+    single = identify(_recordings(0), friction="stribeck", options=FitOptions(restarts=False))
     problem = single.chosen.problem
     param, solve = problem.param, _solver(problem)
     fit = solve(problem.x)
