@@ -12,8 +12,10 @@ import glob
 import json
 import math
 import os
+import stat
 import tempfile
 import time
+import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -30,26 +32,67 @@ _STALE_S = 60.0
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES, errno.EPERM}
 
 
+class OutputLinkWarning(UserWarning):
+    """An output path is a symbolic link: the file it points to is what gets replaced."""
+
+
 def check_writable(path: str | os.PathLike, *, force: bool) -> Path:
-    """Refuse, before any work is done, to overwrite `path` unless `force`."""
-    path = Path(path)
+    """Refuse, before any work is done, to overwrite `path` unless `force`; return the path
+    that will be written: `path`, or the regular file a symbolic link `path` points to.
+
+    Only regular files are ever replaced: an output onto a device (`/dev/null`), a FIFO, a
+    socket or a directory is refused with or without `force`, since renaming a new file onto
+    it would replace the node itself; a link is followed, and refused unless it leads to a
+    regular file or to nothing in an existing directory.
+    """
+    given = path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+        if path.exists() and not stat.S_ISREG(path.stat().st_mode):
+            raise InputError(
+                f"is a symbolic link to {path}, {_kind(path)}; give a regular file", path=given
+            )
     if path.is_dir():
-        raise InputError("is a directory; give a file name", path=path)
+        raise InputError("is a directory; give a file name", path=given)
+    if path.exists() and not stat.S_ISREG(path.stat().st_mode):
+        raise InputError(f"is {_kind(path)}, not a regular file; give a file name", path=given)
     if path.exists() and not force:
-        raise InputError("exists; pass --force to replace it", path=path)
+        raise InputError("exists; pass --force to replace it", path=given)
     if not path.parent.exists():
-        raise InputError(f"directory {path.parent} does not exist", path=path)
+        raise InputError(f"directory {path.parent} does not exist", path=given)
     if not path.parent.is_dir():
-        raise InputError(f"{path.parent} is not a directory", path=path)
+        raise InputError(f"{path.parent} is not a directory", path=given)
     if not os.access(path.parent, os.W_OK | os.X_OK):
-        raise InputError(f"directory {path.parent} is not writable", path=path)
+        raise InputError(f"directory {path.parent} is not writable", path=given)
+    if path != given:
+        warnings.warn(
+            f"{given} is a symbolic link: writing the file it points to, {path}",
+            OutputLinkWarning,
+            stacklevel=2,
+        )
     return path
+
+
+def _kind(path: Path) -> str:
+    mode = path.stat().st_mode
+    for test, name in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
 
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False) -> Iterator[IO]:
     """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
-    path = check_writable(path, force=force)
+    with warnings.catch_warnings():  # said once, by the check before any work
+        warnings.simplefilter("ignore", OutputLinkWarning)
+        path = check_writable(path, force=force)
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as e:  # a read-only file system, a full disk, a directory root cannot write

@@ -445,9 +445,16 @@ def _load_mat(path: Path) -> dict[str, Any]:
     scipy's MAT v5 reader is C code that some corrupt headers crash (a segmentation fault on a
     flipped type or complex flag, found by tests/test_reader_properties.py); in a child the
     crash is an `InputError`, not the end of diffsim. Costs a few tenths of a second.
+
+    The child runs isolated (`-I`: no current directory, script directory, user site or
+    PYTHON* variables on its path) from the interpreter's own directory: a `pickle.py` or
+    `scipy/` planted beside the data or in the working directory is never imported.
     """
     child = subprocess.run(
-        [sys.executable, "-c", _LOADMAT, str(path)], capture_output=True, check=False
+        [sys.executable, "-I", "-c", _LOADMAT, os.path.abspath(path)],
+        capture_output=True,
+        check=False,
+        cwd=os.path.dirname(os.path.abspath(sys.executable)),
     )
     if child.returncode < 0:
         name = signal.Signals(-child.returncode).name

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import warnings
 
 # name -> module, in the order of the data flow (DESIGN.md).
 COMMANDS = {
@@ -46,15 +48,49 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .._errors import InputError, SimulationError
+    from ._text import printable
 
+    def say(what: str, text: object) -> None:
+        print(f"diffsim {args.command}: {what}{printable(text)}", file=sys.stderr)
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, DeprecationWarning | PendingDeprecationWarning | ImportWarning):
+            shown(message, category, filename, lineno, file, line)  # for developers, not users
+        else:
+            say("warning: ", message)  # a warning no command printed itself: one line too
+
+    shown, warnings.showwarning = warnings.showwarning, show
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
-        print(f"diffsim {args.command}: error: {e}", file=sys.stderr)
+        say("error: ", e)
         return 2
     except KeyboardInterrupt:
-        print(f"diffsim {args.command}: interrupted", file=sys.stderr)
+        say("interrupted", "")
         return 130
+    except MemoryError:
+        say("error: ", "out of memory: an input or option asks for more than this machine has")
+        return 2
+    except Exception as e:  # noqa: BLE001 - a bug of ours: one line, never a traceback
+        where = _where(e)
+        say(
+            "internal error: ",
+            f"{type(e).__name__}: {e}{where}. This is a bug in diffsim, not in your input; "
+            "please report it with the command line (DIFFSIM_TRACEBACK=1 shows the traceback)",
+        )
+        if os.environ.get("DIFFSIM_TRACEBACK"):
+            raise
+        return 1
+    finally:
+        warnings.showwarning = shown
+
+
+def _where(e: BaseException) -> str:
+    """' (at file.py:line)' of the innermost frame of ours: enough to find the bug."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(e.__traceback__) if "site-packages" not in f.filename]
+    return f" (at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno})" if frames else ""
 
 
 if __name__ == "__main__":

@@ -38,5 +38,9 @@ def run(args: argparse.Namespace) -> int:
         f.write(",".join(header) + "\n")
         f.writelines(",".join(map(repr, row)) + "\n" for row in zip(*columns, strict=True))
     units = ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
-    print(f"wrote {args.output}: trial {name!r}, {trial.time.size} rows; time [s], {units}")
+    from ._text import printable
+
+    print(
+        printable(f"wrote {args.output}: trial {name!r}, {trial.time.size} rows; time [s], {units}")
+    )
     return 0

@@ -199,6 +199,7 @@ def run(args: argparse.Namespace) -> int:
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
     from .._files import check_writable, write_json
+    from ._text import markup, printable
 
     check_writable(args.output, force=args.force)  # before any work
     request = None
@@ -240,22 +241,28 @@ def run(args: argparse.Namespace) -> int:
         from identify._posterior import sample_for_model
 
         document, posterior = sample_for_model(
-            result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
+            result,
+            document,
+            request,
+            progress=console.is_terminal,
+            say=lambda m: console.print(markup(m)),
         )
         for warning in document["mcmc"]["warnings"]:
-            print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
+            print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)
     write_json(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
     for warning in result.warnings:
-        print(f"diffsim identify: warning: {warning}", file=sys.stderr)
+        print(f"diffsim identify: warning: {printable(warning)}", file=sys.stderr)
     return 0
 
 
 def _summary(console, result, output) -> None:
     from rich.table import Table
 
+    from ._text import markup
+
     fit = result.chosen
-    table = Table(title=f"{result.joint} joint, {fit.friction} friction -> {output}")
+    table = Table(title=markup(f"{result.joint} joint, {fit.friction} friction -> {output}"))
     for column in ("parameter", "value", "std", "unit"):
         table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
     from diffsim._units import parameter_unit
@@ -271,7 +278,7 @@ def _summary(console, result, output) -> None:
     for t, tag in rows:
         m = t["metrics"]
         trials.add_row(
-            t["name"] + tag,
+            markup(t["name"]) + tag,
             f"{m['rmse']:.3g}",
             f"{m['relative_error_percent']:.3g}",
             f"{m['fit_percent']:.4g}",

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from .._files import check_writable
     from .._importers import import_log
     from .._mcap import write_recording
+    from ._text import printable
 
     check_writable(args.output, force=args.force)  # before any work
     controller = None
@@ -67,12 +68,14 @@ def run(args: argparse.Namespace) -> int:
             controller=controller,
         )
     for w in caught:  # one line each, without Python's file:line prefix
-        print(f"diffsim import: warning: {w.message}", file=sys.stderr)
+        print(f"diffsim import: warning: {printable(w.message)}", file=sys.stderr)
     write_recording(args.output, recording, force=args.force)
     trial = recording.trials[0]
     print(
-        f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
-        f"{trial.time.size} samples over {trial.duration:.6g} s, "
-        + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        printable(
+            f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
+            f"{trial.time.size} samples over {trial.duration:.6g} s, "
+            + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        )
     )
     return 0

@@ -65,12 +65,15 @@ def _print(trials: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from ._text import markup
+
     console = Console(highlight=False)
     for t in trials:
         gaps = ", ".join(f"{g['length']:.4g} s at {g['time']:.6g} s" for g in t["gaps"][:5])
         more = f" (+{len(t['gaps']) - 5} more)" if len(t["gaps"]) > 5 else ""
         console.print(
-            f"[bold]{t['name']}[/bold]: {t['kind']}, {t['joint']}, {t['samples']} samples, "
+            f"[bold]{markup(t['name'])}[/bold]: {markup(t['kind'])}, {markup(t['joint'])}, "
+            f"{t['samples']} samples, "
             f"{t['duration']:.6g} s at {t['rate']:.6g} Hz, {len(t['gaps'])} gap(s)"
             + (f": {gaps}{more}" if t["gaps"] else ""),
             soft_wrap=True,
@@ -79,8 +82,8 @@ def _print(trials: list[dict]) -> None:
         for column in ("channel", "unit", "min", "max"):
             table.add_column(column, justify="left" if column in ("channel", "unit") else "right")
         for role, c in t["channels"].items():
-            table.add_row(role, c["unit"], f"{c['min']:.6g}", f"{c['max']:.6g}")
+            table.add_row(markup(role), markup(c["unit"]), f"{c['min']:.6g}", f"{c['max']:.6g}")
         console.print(table)
         for key in ("source", "controller"):
             if key in t["metadata"]:
-                console.print(f"{key}: {json.dumps(t['metadata'][key])}", soft_wrap=True)
+                console.print(f"{key}: {markup(json.dumps(t['metadata'][key]))}", soft_wrap=True)

@@ -93,5 +93,7 @@ def run(args: argparse.Namespace) -> int:
     html = model_report(document, samples=_samples(args.model, document), gains=gains)
     with atomic_open(args.output, "w", force=args.force) as f:
         f.write(html)
-    print(f"wrote {args.output}")
+    from ._text import printable
+
+    print(printable(f"wrote {args.output}"))
     return 0

@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)
     from .._files import check_writable
     from .._mcap import read_recording, write_recording
+    from ._text import printable
 
     check_writable(args.output, force=args.force)
     _check_options(args)
@@ -134,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         recording = replay_recording(_model(args), recorded, substeps=args.substeps)
         for trial in recording.trials:
             print(
-                f"{trial.name}: relative position error {100 * trial.metadata['relative_error']:.4g} %"
+                f"{printable(trial.name)}: relative position error {100 * trial.metadata['relative_error']:.4g} %"
             )
     elif args.trial == ["walking"] or "walking" in args.trial:
         recording = _walking(args)
@@ -145,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
             _model(args), args.trial, seed=args.seed, substeps=args.substeps, options=_options(args)
         )
     write_recording(args.output, recording, force=args.force)
-    print(f"wrote {args.output}: {', '.join(t.name for t in recording.trials)}")
+    print(printable(f"wrote {args.output}: {', '.join(t.name for t in recording.trials)}"))
     return 0
 
 

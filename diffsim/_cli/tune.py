@@ -240,7 +240,9 @@ def _reference(path, trial_name, rate):
 
 def _print(result, output) -> None:
     unit = {n: result.gains[n] for n in result.gains}
-    print(f"tuned {result.structure} gains for task {result.task} -> {output}")
+    from ._text import printable
+
+    print(printable(f"tuned {result.structure} gains for task {result.task} -> {output}"))
     for name, value in unit.items():
         print(f"  {name:22s} {value:12.6g}   (baseline {result.baseline[name]:.6g})")
     p, q = result.performance, result.baseline_performance
@@ -303,7 +305,9 @@ def _walking(args: argparse.Namespace) -> int:
 
 
 def _print_walking(result, output) -> None:
-    print(f"tuned walking gains at {result.speed:g} m/s -> {output}")
+    from ._text import printable
+
+    print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
     for label, p in (
         ("table IV/V", result.table_performance),
         ("passive start", result.start_performance),
