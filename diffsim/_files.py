@@ -7,6 +7,7 @@ existing output is replaced only when the caller says `force`.
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import errno
 import glob
 import json
@@ -87,9 +88,42 @@ def _kind(path: Path) -> str:
     return "not a regular file"
 
 
+# The temporaries of the output set being written (`output_set`), or None outside one.
+_PENDING: contextvars.ContextVar[list[tuple[str, Path]] | None] = contextvars.ContextVar(
+    "diffsim_output_set", default=None
+)
+
+
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False) -> Iterator[IO]:
-    """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds."""
+def output_set() -> Iterator[None]:
+    """The outputs of one run as one transaction: every `atomic_open` in the block (but an
+    `immediate` one, a checkpoint) writes its temporary, and only when the whole block has
+    succeeded are they renamed into place, in the order they were opened. The last one (the
+    MODEL.json or GAINS.json that names the others) is the commit mark: a kill between the
+    renames leaves the earlier files without it, a set `--resume` knows to complete."""
+    pending: list[tuple[str, Path]] = []
+    token = _PENDING.set(pending)
+    try:
+        yield
+    except BaseException:
+        for tmp, _ in pending:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    finally:
+        _PENDING.reset(token)
+    for tmp, path in pending:
+        os.replace(tmp, path)
+    for _, path in pending:
+        _remove_stale_temporaries(path)
+
+
+@contextlib.contextmanager
+def atomic_open(
+    path: str | os.PathLike, mode: str = "w", *, force: bool = False, immediate: bool = False
+) -> Iterator[IO]:
+    """Open a temporary file beside `path`; rename it onto `path` only if the block succeeds
+    (inside an `output_set`, when the set succeeds, unless `immediate`)."""
     with warnings.catch_warnings():  # said once, by the check before any work
         warnings.simplefilter("ignore", OutputLinkWarning)
         path = check_writable(path, force=force)
@@ -97,6 +131,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as e:  # a read-only file system, a full disk, a directory root cannot write
         raise InputError(f"cannot write in {path.parent}: {e.strerror}", path=path) from None
+    pending = None if immediate else _PENDING.get()
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -106,6 +141,9 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, force: bool = False
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
+        if pending is not None:
+            pending.append((tmp, path))
+            return
         os.replace(tmp, path)
     except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
@@ -163,3 +201,42 @@ def read_json(path: str | os.PathLike, what: str) -> dict:
     if not isinstance(document, dict):
         raise InputError(f"a {what} file must hold a JSON object", path=path)
     return document
+
+
+# What one .npz member may decompress to: far above any posterior or checkpoint of ours (a
+# 1 M-step chain of 64 walkers in 10 dimensions is 5 GB, past any sensible run), far below
+# what a zip bomb asks for. Checked from the zip directory before anything is inflated.
+MAX_NPZ_BYTES = 2 * 1024**3
+
+
+def read_npz(path: str | os.PathLike, what: str, *, max_bytes: int = MAX_NPZ_BYTES) -> dict:
+    """The arrays of an `.npz` file, name -> array; `InputError` naming the file if it is
+    missing, not an .npz, holds a pickle (object arrays are never unpickled: a pickle runs
+    code) or would inflate past `max_bytes` (`what` names the file's kind)."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            total = sum(info.file_size for info in archive.infolist())
+        if total > max_bytes:
+            raise InputError(
+                f"{what} would inflate to {total / 1e9:.3g} GB, more than the "
+                f"{max_bytes / 1e9:.3g} GB a file of this kind may hold (a zip bomb?)",
+                path=path,
+            )
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise InputError("no such file", path=path) from None
+    except IsADirectoryError:
+        raise InputError("is a directory; give an .npz file", path=path) from None
+    except ValueError as e:
+        if "pickle" in str(e):
+            raise InputError(
+                f"not a {what}: it holds Python objects (a pickle), which are never loaded",
+                path=path,
+            ) from None
+        raise InputError(f"not a readable .npz file ({e})", path=path) from None
+    except (OSError, EOFError, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
+        raise InputError(f"not a readable .npz file ({e})", path=path) from None

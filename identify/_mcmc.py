@@ -29,7 +29,6 @@ import dataclasses
 import math
 import os
 import time
-import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -39,7 +38,7 @@ from jax.sharding import Mesh
 
 from diffsim import InputError
 from diffsim._batch import batch_mesh, gather, shard_batch
-from diffsim._files import atomic_open
+from diffsim._files import atomic_open, read_npz
 
 from ._log_posterior import LogPosterior, batch_function
 
@@ -180,15 +179,19 @@ class _Sharded:
 # -- checkpoints --------------------------------------------------------------------------------
 
 
-def _fingerprint(names: Sequence[str], walkers: int) -> str:
-    return f"walkers={walkers};theta=" + ",".join(names)
+def _fingerprint(names: Sequence[str], walkers: int, problem: str = "") -> str:
+    return (
+        f"walkers={walkers};theta=" + ",".join(names) + (f";problem={problem}" if problem else "")
+    )
 
 
-def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: int) -> None:
+def write_checkpoint(
+    path: Path, backend: emcee.backends.Backend, names, seed: int, problem: str = ""
+) -> None:
     """The backend's chain and random state, atomically (`diffsim._files.atomic_open`)."""
     it = backend.iteration
     name, keys, pos, has_gauss, cached = backend.random_state
-    with atomic_open(path, "wb", force=True) as f:
+    with atomic_open(path, "wb", force=True, immediate=True) as f:
         np.savez(
             f,
             chain=backend.chain[:it],
@@ -198,26 +201,59 @@ def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: i
             random_keys=np.asarray(keys),
             random_position=np.array(pos),
             random_gauss=np.array([has_gauss, cached], dtype=np.float64),
-            fingerprint=np.array(_fingerprint(names, backend.nwalkers)),
+            fingerprint=np.array(_fingerprint(names, backend.nwalkers, problem)),
             seed=np.array(seed),
         )
 
 
-def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
-    """An emcee backend holding the checkpoint's chain, ready for the sampler to continue."""
-    try:
-        with np.load(path) as f:
-            data = {k: f[k] for k in f.files}
-    except FileNotFoundError:
-        raise InputError("no checkpoint to resume from", path=path) from None
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-        raise InputError(f"not a readable checkpoint ({e})", path=path) from None
-    if str(data["fingerprint"]) != _fingerprint(names, walkers):
+# Every array a checkpoint holds: (dtype kinds, shape as a function of steps, walkers, theta).
+_CHECKPOINT = {
+    "chain": ("f", lambda s, w, d: (s, w, d)),
+    "log_prob": ("f", lambda s, w, d: (s, w)),
+    "accepted": ("fiu", lambda s, w, d: (w,)),
+    "random_name": ("U", lambda s, w, d: ()),
+    "random_keys": ("iu", lambda s, w, d: (624,)),
+    "random_position": ("iu", lambda s, w, d: ()),
+    "random_gauss": ("f", lambda s, w, d: (2,)),
+    "fingerprint": ("U", lambda s, w, d: ()),
+}
+
+
+def read_checkpoint(path: Path, names, walkers: int, problem: str = "") -> emcee.backends.Backend:
+    """An emcee backend holding the checkpoint's chain, ready for the sampler to continue;
+    `InputError` if it is missing, unreadable, of another problem, or corrupt (a missing
+    array, a wrong shape, NaN in the chain)."""
+    if not Path(path).exists():
+        raise InputError("no checkpoint to resume from", path=path)
+    data = read_npz(path, "checkpoint")
+    for key, (kinds, _) in _CHECKPOINT.items():
+        if key not in data or data[key].dtype.kind not in kinds:
+            raise InputError(f"not a readable checkpoint ({key!r} is missing or wrong)", path=path)
+    found, expected = str(data["fingerprint"]), _fingerprint(names, walkers, problem)
+    if found.split(";problem=")[0] != expected.split(";problem=")[0]:
         raise InputError(
-            f"the checkpoint was written for another problem ({data['fingerprint']}), not "
-            f"{_fingerprint(names, walkers)}; drop --resume (or match --walkers) to start anew",
+            f"the checkpoint was written for another problem ({found.split(';problem=')[0]}), "
+            f"not {expected.split(';problem=')[0]}; drop --resume (or match --walkers) to "
+            "start anew",
             path=path,
         )
+    if found != expected:
+        raise InputError(
+            "the checkpoint was written from other data, model or options (the recordings, "
+            "friction, fixed or bounded parameters, priors or seed differ); drop --resume to "
+            "start anew",
+            path=path,
+        )
+    if data["chain"].ndim != 3:
+        raise InputError(
+            "not a readable checkpoint ('chain' is not [steps, walkers, theta])", path=path
+        )
+    steps = data["chain"].shape[0]
+    for key, (_, shape) in _CHECKPOINT.items():
+        if data[key].shape != shape(steps, walkers, len(names)):
+            raise InputError(f"not a readable checkpoint ({key!r} has a wrong shape)", path=path)
+    if not (np.all(np.isfinite(data["chain"])) and not np.any(np.isnan(data["log_prob"]))):
+        raise InputError("not a usable checkpoint (its chain holds NaN or inf)", path=path)
     backend = emcee.backends.Backend()
     steps, nwalkers, ndim = data["chain"].shape
     backend.reset(nwalkers, ndim)
@@ -253,6 +289,7 @@ def run_chain(
     progress: bool = False,
     moves: str = "de",
     say: Callable[[str], None] = print,
+    problem: str = "",
 ) -> Chain:
     """Sample until the chain holds `steps` steps (all of them, counting a resumed part), or,
     with `steps="auto"`, until it spans 50 autocorrelation times (at most `max_steps`).
@@ -266,6 +303,8 @@ def run_chain(
         progress: show a rich progress bar with the acceptance fraction and tau.
         moves: "de" (differential evolution mixture) or "stretch" (emcee's default).
         say: where messages go.
+        problem: a digest of the data, model and options (`diffsim._fingerprint`), kept in
+            the checkpoint: a resume of another problem is refused.
     """
     started = time.perf_counter()
     walkers, ndim = initial.shape
@@ -277,7 +316,7 @@ def run_chain(
     if resume:
         if path is None:
             raise InputError("--resume needs a checkpoint file")
-        backend = read_checkpoint(path, names, walkers)
+        backend = read_checkpoint(path, names, walkers, problem)
         say(f"resuming {backend.iteration} steps from {path}")
     sampler = emcee.EnsembleSampler(
         walkers, ndim, log_prob, moves=_moves(moves), vectorize=True, backend=backend
@@ -292,40 +331,37 @@ def run_chain(
             np.asarray(initial, dtype=np.float64), random_state=sampler.random_state
         )
     target = max_steps if auto else int(steps)
-    converged = False
-    old_tau = None
+    converged, old_tau = _auto_rule_so_far(sampler.get_chain()) if auto and done else (False, None)
     with _Progress(progress, None if auto else target, done) as bar:
         try:
             while sampler.iteration < target:
-                block = min(_AUTO_BLOCK if auto else target, target - sampler.iteration)
+                # auto: blocks end at multiples of _AUTO_BLOCK steps, so that a resumed chain
+                # meets the stopping rule where the uninterrupted one did.
+                block = _AUTO_BLOCK - sampler.iteration % _AUTO_BLOCK if auto else target
+                block = min(block, target - sampler.iteration)
+                if converged:
+                    break
                 for last in sampler.sample(state, iterations=block, store=True):
                     state, it = last, sampler.iteration
                     bar.update(it, sampler)
                     if path is not None and it % checkpoint_every == 0:
-                        write_checkpoint(path, sampler.backend, names, seed)
+                        write_checkpoint(path, sampler.backend, names, seed, problem)
                         if not progress:  # the bar shows it; a log says what a kill keeps
                             say(f"checkpoint: {it} steps -> {path}")
                 if auto:
-                    tau = autocorrelation_time(sampler.get_chain())
-                    settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
-                    old_tau = tau
-                    if (
-                        np.all(np.isfinite(tau))
-                        and sampler.iteration >= MIN_TAUS * tau.max()
-                        and settled
-                    ):
-                        converged = True
+                    converged, old_tau = _auto_rule(sampler.get_chain(), old_tau)
+                    if converged:
                         break
         except KeyboardInterrupt:
             if path is not None and sampler.iteration:
-                write_checkpoint(path, sampler.backend, names, seed)
+                write_checkpoint(path, sampler.backend, names, seed, problem)
                 say(
                     f"interrupted: {sampler.iteration} steps saved to {path}; "
                     "continue with --resume"
                 )
             raise
     if path is not None:
-        write_checkpoint(path, sampler.backend, names, seed)
+        write_checkpoint(path, sampler.backend, names, seed, problem)
     chain = sampler.get_chain()
     tau, burn, thin, ess, warnings = diagnose(chain, sampler.backend.accepted, names)
     if auto and not converged:
@@ -345,6 +381,27 @@ def run_chain(
         resumed_from=done,
         converged=converged,
     )
+
+
+def _auto_rule(chain: np.ndarray, old_tau: np.ndarray | None) -> tuple[bool, np.ndarray]:
+    """`--steps auto`'s stopping rule at the end of a block: (stop, tau to compare the next
+    block's with). Stop once the chain spans MIN_TAUS autocorrelation times and tau has
+    settled to _SETTLED of the last block's."""
+    tau = autocorrelation_time(chain)
+    settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
+    stop = bool(np.all(np.isfinite(tau)) and chain.shape[0] >= MIN_TAUS * tau.max() and settled)
+    return stop, tau
+
+
+def _auto_rule_so_far(chain: np.ndarray) -> tuple[bool, np.ndarray | None]:
+    """The stopping rule replayed at every block end a resumed chain has passed: its state
+    is then the uninterrupted run's at the same step."""
+    stop, tau = False, None
+    for end in range(_AUTO_BLOCK, chain.shape[0] + 1, _AUTO_BLOCK):
+        stop, tau = _auto_rule(chain[:end], tau)
+        if stop:
+            break
+    return stop, tau
 
 
 def _moves(name: str):

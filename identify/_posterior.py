@@ -197,8 +197,20 @@ def sample_problem(
         resume=resume,
         progress=progress,
         say=say,
+        problem=_problem_digest(problem, start, seed),
     )
     return _posterior_of(start, chain, problem, trial_names, predictive_draws)
+
+
+def _problem_digest(problem: FitProblem, start: Start, seed: int) -> str:
+    """What a checkpoint's chain depends on: the trials' data and inputs, the optimum it
+    starts from (model, friction, fixed and bounded terms), the priors, the likelihood, the
+    seed; a checkpoint of another digest is refused on --resume."""
+    from diffsim._fingerprint import fingerprint
+
+    options = [repr(sorted((n, s.as_dict()) for n, s in start.priors.items()))]
+    options += [repr(start.likelihood.as_dict()), repr(start.coordinates), str(seed)]
+    return fingerprint(problem.problems, problem.x, start.initial, options, structure=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -475,7 +487,15 @@ def mcmc_request(
         _priors.read_priors(request.priors)  # a bad file fails now, not after the fit
     if request.resume and not request.checkpoint.exists():
         raise InputError("--resume: no checkpoint to continue", path=request.checkpoint)
-    check_writable(request.samples, force=force)
+    if not request.resume and not force and request.checkpoint.exists():
+        raise InputError(
+            "exists: a chain of an earlier run; pass --resume to continue it or --force to "
+            "start anew (replacing it)",
+            path=request.checkpoint,
+        )
+    # The samples are renamed into place before MODEL.json (`diffsim._files.output_set`):
+    # without MODEL.json they are the half of a set a killed run left, which --resume redoes.
+    check_writable(request.samples, force=force or (request.resume and not request.output.exists()))
     return request
 
 
@@ -500,5 +520,9 @@ def sample_for_model(
         progress=progress,
         say=say,
     )
-    write_samples(request.samples, posterior, force=request.force)
+    write_samples(
+        request.samples,
+        posterior,
+        force=request.force or (request.resume and not request.output.exists()),
+    )
     return posterior_document(document, posterior, samples_file=request.samples), posterior

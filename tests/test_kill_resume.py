@@ -222,10 +222,11 @@ def test_identify_mcmc_survives_random_kills(inputs, tmp_path):
     def steps():
         from identify._mcmc import read_checkpoint
 
-        with np.load(ckpt) as f:  # "walkers=N;theta=a,b,..."
-            walkers, names = str(f["fingerprint"]).split(";")
+        with np.load(ckpt) as f:  # "walkers=N;theta=a,b,...;problem=HEX"
+            walkers, names, problem = str(f["fingerprint"]).split(";")
         names = names.removeprefix("theta=").split(",")
-        backend = read_checkpoint(ckpt, names, int(walkers.removeprefix("walkers=")))
+        walkers, problem = int(walkers.removeprefix("walkers=")), problem.removeprefix("problem=")
+        backend = read_checkpoint(ckpt, names, walkers, problem)
         assert np.all(np.isfinite(backend.chain)) and np.all(np.isfinite(backend.log_prob))
         return backend.iteration
 

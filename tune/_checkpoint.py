@@ -10,9 +10,7 @@ state (`jax.eval_shape` of the start), checking every leaf's shape and dtype.
 
 from __future__ import annotations
 
-import hashlib
 import os
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from diffsim import InputError
-from diffsim._files import atomic_open
+from diffsim._files import atomic_open, read_npz
+from diffsim._fingerprint import fingerprint as fingerprint  # tune._optimise's key
 
 
 def checkpoint_path(output: str | os.PathLike) -> Path:
@@ -30,23 +29,10 @@ def checkpoint_path(output: str | os.PathLike) -> Path:
     return path.with_name(path.stem + ".tune-checkpoint.npz")
 
 
-def fingerprint(*trees: Any) -> str:
-    """A sha256 of the structure (static fields included) and every leaf's bytes of `trees`."""
-    digest = hashlib.sha256()
-    for tree in trees:
-        leaves, treedef = jax.tree.flatten(tree)
-        digest.update(str(treedef).encode())
-        for leaf in leaves:
-            array = np.asarray(leaf)
-            digest.update(f"{array.dtype}{array.shape}".encode())
-            digest.update(np.ascontiguousarray(array).tobytes())
-    return digest.hexdigest()
-
-
 def write_checkpoint(path: str | os.PathLike, tree: Any, key: str) -> None:
     """The leaves of `tree` (any pytree of arrays) and the problem's `key`, atomically."""
     leaves = {f"leaf_{i}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(tree))}
-    with atomic_open(path, "wb", force=True) as f:
+    with atomic_open(path, "wb", force=True, immediate=True) as f:
         np.savez(f, fingerprint=np.array(key), **leaves)
 
 
@@ -54,13 +40,9 @@ def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
     """The pytree of `template` (arrays or `jax.ShapeDtypeStruct`s) with the checkpoint's
     values; `InputError` if it is missing, unreadable, or of another problem."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except FileNotFoundError:
-        raise InputError("--resume: no checkpoint to continue", path=path) from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise InputError(f"not a readable checkpoint ({e})", path=path) from None
+    if not path.exists():
+        raise InputError("--resume: no checkpoint to continue", path=path)
+    data = read_npz(path, "checkpoint")
     if str(data.get("fingerprint", "")) != key:
         raise InputError(
             "the checkpoint was written for another tuning problem (model, posterior, task, "
@@ -73,5 +55,7 @@ def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
         leaf = data.get(f"leaf_{i}")
         if leaf is None or leaf.shape != shape.shape or leaf.dtype != shape.dtype:
             raise InputError(f"not a readable checkpoint (state leaf {i} is wrong)", path=path)
+        if leaf.dtype.kind == "f" and np.any(np.isnan(leaf)):  # inf is a solver's "not yet"
+            raise InputError(f"not a usable checkpoint (state leaf {i} holds NaN)", path=path)
         leaves.append(jnp.asarray(leaf))
     return jax.tree.unflatten(treedef, leaves)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 import diffsim
+from diffsim._files import read_npz
 from diffsim._model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
 from identify._priors import NOISE_PREFIX
 
@@ -21,13 +22,7 @@ from identify._priors import NOISE_PREFIX
 def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
     """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: np.asarray(data[k]) for k in data.files}
-    except FileNotFoundError:
-        raise diffsim.InputError("no such file", path=path) from None
-    except (OSError, ValueError) as e:
-        raise diffsim.InputError(f"not a readable .npz file ({e})", path=path) from None
+    arrays = read_npz(path, "posterior samples file")
     if "samples" in arrays:
         samples = arrays["samples"]
         names = tuple(str(n) for n in np.atleast_1d(arrays.get("names", np.array([]))))

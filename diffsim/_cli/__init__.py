@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 import warnings
 
@@ -60,11 +61,15 @@ def main(argv: list[str] | None = None) -> int:
             say("warning: ", message)  # a warning no command printed itself: one line too
 
     shown, warnings.showwarning = warnings.showwarning, show
+    terminate = _on_sigterm()
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         say("error: ", e)
         return 2
+    except Terminated:
+        say("terminated", "")
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         say("interrupted", "")
         return 130
@@ -83,6 +88,25 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     finally:
         warnings.showwarning = shown
+        if terminate is not None:
+            signal.signal(signal.SIGTERM, terminate)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a job scheduler's stop, `kill`): handled where Ctrl-C is, so a long run
+    writes its checkpoint and says how to resume, then exits 143."""
+
+
+def _on_sigterm():
+    """Raise `Terminated` on SIGTERM; the handler it replaced (None off the main thread)."""
+
+    def handler(signum, frame):
+        raise Terminated
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        return None
 
 
 def _where(e: BaseException) -> str:

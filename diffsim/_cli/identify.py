@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
-    from .._files import check_writable, write_json
+    from .._files import check_writable, output_set, write_json
     from ._text import markup, printable
 
     check_writable(args.output, force=args.force)  # before any work
@@ -237,19 +237,20 @@ def run(args: argparse.Namespace) -> int:
             delay=args.delay,
         )
     document = result_document(result)
-    if request is not None:
-        from identify._posterior import sample_for_model
+    with output_set():  # the samples, then MODEL.json: renamed together once both are written
+        if request is not None:
+            from identify._posterior import sample_for_model
 
-        document, posterior = sample_for_model(
-            result,
-            document,
-            request,
-            progress=console.is_terminal,
-            say=lambda m: console.print(markup(m)),
-        )
-        for warning in document["mcmc"]["warnings"]:
-            print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)
-    write_json(args.output, document, force=args.force)
+            document, posterior = sample_for_model(
+                result,
+                document,
+                request,
+                progress=console.is_terminal,
+                say=lambda m: console.print(markup(m)),
+            )
+            for warning in document["mcmc"]["warnings"]:
+                print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)
+        write_json(args.output, document, force=args.force)
     _summary(Console(), result, args.output)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {printable(warning)}", file=sys.stderr)
