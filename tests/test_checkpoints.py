@@ -36,10 +36,19 @@ def _interrupted_after(steps: int, walkers: int = 32):
     return log_prob
 
 
-@pytest.mark.parametrize("kill_at", [137, 500, 1290])
-def test_steps_auto_resumed_is_the_uninterrupted_run(kill_at, tmp_path):
-    """Kills before, at and after a block end: the stopping rule sees the same chain."""
-    whole = _mcmc.run_chain(gaussian, _start(), names=NAMES, steps="auto", seed=2)
+@pytest.fixture(scope="module")
+def whole():
+    return _mcmc.run_chain(gaussian, _start(), names=NAMES, steps="auto", seed=2)
+
+
+@pytest.mark.parametrize(
+    "kill_at",
+    [137, pytest.param(500, marks=pytest.mark.slow), pytest.param(1290, marks=pytest.mark.slow)],
+)
+def test_steps_auto_resumed_is_the_uninterrupted_run(kill_at, whole, tmp_path):
+    """Kills before, at and after a block end (500 steps): the stopping rule sees the same
+    chain. (Before: the rule counted blocks from the resume, and started without the last
+    block's tau: 6 300 steps against 6 000.)"""
     path = tmp_path / "ckpt.npz"
     with pytest.raises(KeyboardInterrupt):
         _mcmc.run_chain(
