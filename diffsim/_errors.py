@@ -15,5 +15,11 @@ class InputError(ValueError):
         super().__init__(f"{path}: {message}" if path is not None else message)
 
 
+def found(value, limit: int = 60) -> str:
+    """A short repr of a bad value for an error line (a 1 MB list is not repeated back)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 class SimulationError(RuntimeError):
     """A simulation diverged (NaN or inf); the message gives the time and the parameters."""

@@ -179,11 +179,46 @@ def jsonable(value: Any) -> Any:
     return value
 
 
+def check_finite(document: Any, what: str, *, path=None, where: str = "") -> None:
+    """`InputError` naming the first field of `document` (dicts, lists, numbers) that is NaN
+    or infinite: every number diffsim writes or prints is finite, or the command says why it
+    is not. `what` says what was being done ("cannot write", "the answer")."""
+    if isinstance(document, Mapping):
+        for key, value in document.items():
+            check_finite(value, what, path=path, where=f"{where}.{key}" if where else str(key))
+    elif isinstance(document, list | tuple):
+        for k, value in enumerate(document):
+            check_finite(value, what, path=path, where=f"{where}[{k}]")
+    elif isinstance(document, float | np.floating) and not math.isfinite(document):
+        raise InputError(
+            f"{what}: {where or 'the value'} is {document}, not a finite number; an input is "
+            "out of the range this computes in (a value near 1e300 or 1e-300, an extreme rate?)",
+            path=path,
+        )
+
+
 def write_json(path: str | os.PathLike, document: Any, *, force: bool = False) -> None:
-    """Write `document` as indented JSON, atomically."""
+    """Write `document` as indented JSON, atomically; `InputError` naming the field if a
+    number in it is not finite (JSON has no NaN; null would hide it)."""
+    check_finite(document, "cannot write", path=path)
     with atomic_open(path, "w", force=force) as f:
         json.dump(document, f, indent=2, allow_nan=False)
         f.write("\n")
+
+
+def parse_json(text: str | bytes) -> Any:
+    """`json.loads`, hardened for documents from anywhere: an integer literal of more digits
+    than a float carries is read as that float (inf past 1e308, which the schemas then name),
+    not a 400-digit int that overflows later; nesting deeper than any document of ours is a
+    ValueError, not a RecursionError. Raises ValueError (json.JSONDecodeError included)."""
+    try:
+        return json.loads(text, parse_int=_parse_int)
+    except RecursionError:
+        raise ValueError("nested too deeply (deeper than Python's recursion limit)") from None
+
+
+def _parse_int(digits: str) -> int | float:
+    return int(digits) if len(digits.lstrip("-")) <= 18 else float(digits)
 
 
 def read_json(path: str | os.PathLike, what: str) -> dict:
@@ -191,12 +226,12 @@ def read_json(path: str | os.PathLike, what: str) -> dict:
     not JSON, or holds something other than an object (`what` names the file's kind)."""
     path = Path(path)
     try:
-        document = json.loads(path.read_text())
+        document = parse_json(path.read_text())
     except FileNotFoundError:
         raise InputError("no such file", path=path) from None
     except OSError as e:  # a directory, no permission
         raise InputError(f"cannot read: {e.strerror}", path=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (ValueError, UnicodeDecodeError) as e:
         raise InputError(f"not valid JSON ({e})", path=path) from None
     if not isinstance(document, dict):
         raise InputError(f"a {what} file must hold a JSON object", path=path)

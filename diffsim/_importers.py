@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ._errors import InputError
-from ._recording import JOINTS, KINDS, Channel, Recording, Trial
+from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 from ._units import MAX_SAMPLE_RATE, ROLES, UNITS, role_unit, to_si
 
 _MAT_SUFFIXES = (".mat",)
@@ -225,6 +225,7 @@ def _time(time, spec: ChannelSpec | None, rate: float | None, source, samples: i
             f"strictly increase (previous sample: {float(time[k - 1])!r} s)",
             path=source.path,
         )
+    check_spacing(time, source.describe(spec.source), path=source.path)
     return time
 
 

@@ -22,19 +22,19 @@ import json
 import os
 import struct
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mcap.records import Channel as McapChannel
-from mcap.records import DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Chunk, DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from ._errors import InputError
-from ._files import atomic_open
-from ._recording import JOINTS, KINDS, Channel, Recording, Trial
+from ._errors import InputError, found
+from ._files import atomic_open, parse_json
+from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 
 FORMAT = "diffsim.recording"
 VERSION = 1
@@ -73,6 +73,9 @@ def write_recording(path: str | os.PathLike, recording: Recording, *, force: boo
     documents = [_trial_document(trial) for trial in recording.trials]
     recording_meta = _json(recording.metadata, "recording metadata")
     offset = min((min(0.0, float(t.time[0])) for t in recording.trials if t.time.size), default=0.0)
+    last = max((float(t.time[-1]) for t in recording.trials if t.time.size), default=0.0)
+    if (last - offset) * 1e9 >= 2**63:  # log times are uint64 ns: epoch times in ms, say
+        offset = min(float(t.time[0]) for t in recording.trials if t.time.size)
     with atomic_open(path, "wb", force=force) as f:
         writer = Writer(
             f, chunk_size=_CHUNK_SIZE, compression=_compression(), enable_data_crcs=True
@@ -181,31 +184,61 @@ def read_recording(path: str | os.PathLike) -> Recording:
         data = path.read_bytes()
     except OSError as e:
         raise InputError(f"cannot read: {e.strerror}", path=path) from None
-    records = _records(data, path)
-    return _recording(records, path)
+    if len(data) < 2 * len(_MAGIC) + 29 or data[: len(_MAGIC)] != _MAGIC or data[-8:] != _MAGIC:
+        raise InputError(
+            "not a readable MCAP file (corrupt or truncated?): it does not begin and end "
+            "with the MCAP magic bytes",
+            path=path,
+        )
+    footer = _footer(data, path)
+    _check_framing(data, path)
+    _check_summary_crc(data, footer, path)
+    return _recording(_records(data, path), path)
 
 
-def _records(data: bytes, path: Path) -> list:
-    """Every record of the file, chunks opened, with each CRC checked."""
+# What a file may make us inflate: a recording of floats compresses a few times, a zip bomb a
+# thousand times and more. Checked from each chunk's header before it is decompressed.
+_INFLATE_FLOOR = 256 * 2**20  # bytes, whatever the file's size
+_INFLATE_RATIO = 100  # x the file's size, above the floor
+MAX_MESSAGES = 10**8  # samples of all trials together, as `diffsim simulate` makes at most
+
+
+def _records(data: bytes, path: Path) -> Iterator:
+    """Every record of the file, chunks opened (their inflated size bounded first), with each
+    CRC checked; a generator, so that a record is dropped once the reader has used it."""
+    limit, inflated = max(_INFLATE_FLOOR, _INFLATE_RATIO * len(data)), 0
+    footers, data_end = 0, False
+    reader = StreamReader(io.BytesIO(data), validate_crcs=True, emit_chunks=True)
     try:
-        records = list(StreamReader(io.BytesIO(data), validate_crcs=True).records)
+        for record in reader.records:
+            if isinstance(record, Chunk):
+                inflated += record.uncompressed_size
+                if inflated > limit:
+                    raise InputError(
+                        f"its chunks inflate to more than {limit / 2**20:.0f} MiB, over "
+                        f"{_INFLATE_RATIO} x the file's {len(data)} bytes: a compression bomb?",
+                        path=path,
+                    )
+                yield from breakup_chunk(record, validate_crc=True)
+                continue
+            footers += isinstance(record, Footer)
+            data_end |= isinstance(record, DataEnd)
+            yield record
+    except InputError:
+        raise
     # The mcap library signals corrupt bytes with many types (McapError, its CRC ValueError,
     # struct.error, the decompressors' errors, EOFError, ...); all mean the same to the user.
     except Exception as e:  # noqa: BLE001
         raise InputError(
             f"not a readable MCAP file (corrupt or truncated?): {_why(e)}", path=path
         ) from None
-    footers = [r for r in records if isinstance(r, Footer)]
-    if len(footers) != 1:
+    if footers != 1:
         raise InputError("not a complete MCAP file (no footer: truncated?)", path=path)
     # The reader checks the data-section CRC only when it meets the DataEnd record; a flipped
     # opcode would make it skip that record, and the check, silently. (A CRC of 0 means "not
     # computed", which other writers may do; diffsim's own files always carry one.)
-    if not any(isinstance(r, DataEnd) for r in records):
+    if not data_end:
         raise InputError("corrupt MCAP file: no DataEnd record", path=path)
-    _check_summary_crc(data, footers[0], path)
-    _check_framing(data, path)
-    return records
 
 
 def _check_framing(data: bytes, path: Path) -> None:
@@ -221,6 +254,16 @@ def _check_framing(data: bytes, path: Path) -> None:
 
 def _why(error: Exception) -> str:
     return str(error) or type(error).__name__
+
+
+def _footer(data: bytes, path: Path) -> Footer:
+    """The footer record, which ends every complete MCAP file just before its magic: opcode
+    0x02, length 20, summary start, summary offset start (u64 each) and summary CRC (u32)."""
+    at = len(data) - len(_MAGIC) - 29
+    if at < len(_MAGIC) or data[at] != 0x02 or struct.unpack_from("<Q", data, at + 1)[0] != 20:
+        raise InputError("not a readable MCAP file (corrupt or truncated?): no footer", path=path)
+    start, offset_start, crc = struct.unpack_from("<QQI", data, at + 9)
+    return Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc)
 
 
 def _check_summary_crc(data: bytes, footer: Footer, path: Path) -> None:
@@ -240,6 +283,7 @@ def _recording(records: Iterable, path: Path) -> Recording:
     schemas: dict[int, Schema] = {}
     channels: dict[int, McapChannel] = {}
     messages: dict[int, list[bytes]] = {}
+    count = 0
     for r in records:
         if isinstance(r, Metadata):
             metadata[r.name] = r.metadata
@@ -249,6 +293,12 @@ def _recording(records: Iterable, path: Path) -> Recording:
             channels[r.id] = r
         elif isinstance(r, Message):
             messages.setdefault(r.channel_id, []).append(r.data)
+            count += 1
+            if count > MAX_MESSAGES:
+                raise InputError(
+                    f"more than {MAX_MESSAGES:.0e} messages: more samples than diffsim reads",
+                    path=path,
+                )
     head = metadata.get(FORMAT)
     if head is None:
         raise InputError(
@@ -257,15 +307,28 @@ def _recording(records: Iterable, path: Path) -> Recording:
         )
     try:
         version = int(head["version"])
-        names = json.loads(head["trials"])
-        recording_meta = json.loads(head["metadata"])
+        names = parse_json(head["trials"])
+        recording_meta = parse_json(head["metadata"])
     except (KeyError, ValueError) as e:
         raise InputError(f"malformed {FORMAT!r} metadata: {_why(e)}", path=path) from None
     if version > VERSION:
         raise InputError(f"format version {version}; this diffsim reads up to {VERSION}", path=path)
-    if not isinstance(names, list) or not names:
-        raise InputError(f"no trials (the {FORMAT!r} metadata lists {names!r})", path=path)
-    by_topic = {c.topic: c for c in channels.values()}
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise InputError(
+            f"no trials (the {FORMAT!r} metadata lists {found(names)}, not names)",
+            path=path,
+        )
+    if not isinstance(recording_meta, dict):
+        raise InputError(f"malformed {FORMAT!r} metadata: 'metadata' is not an object", path=path)
+    by_topic: dict[str, McapChannel] = {}
+    for c in channels.values():
+        if c.topic in by_topic:  # which would a trial on it read? Neither, silently.
+            raise InputError(
+                f"channels {by_topic[c.topic].id} and {c.id} share the topic {c.topic!r}",
+                path=path,
+            )
+        by_topic[c.topic] = c
+    topics: dict[str, str] = {}
     trials = []
     for name in names:
         if names.count(name) > 1:
@@ -273,6 +336,12 @@ def _recording(records: Iterable, path: Path) -> Recording:
         document = metadata.get(_TRIAL_PREFIX + str(name))
         if document is None:
             raise InputError(f"trial {name!r}: no {_TRIAL_PREFIX}{name} metadata", path=path)
+        topic = document.get("topic")
+        if topic in topics:
+            raise InputError(
+                f"trials {topics[topic]!r} and {name!r} name the same topic {topic!r}", path=path
+            )
+        topics[topic] = name
         trials.append(_trial(document, by_topic, schemas, messages, path))
     return Recording(tuple(trials), recording_meta)
 
@@ -281,13 +350,31 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
     name = document.get("name", "?")
     where = f"trial {name!r}"
     try:
-        roles = json.loads(document["channels"])
-        units = json.loads(document["units"])
+        roles = parse_json(document["channels"])
+        units = parse_json(document["units"])
         samples = int(document["samples"])
-        trial_meta = json.loads(document["metadata"])
+        trial_meta = parse_json(document["metadata"])
         topic, kind, joint = document["topic"], document["kind"], document["joint"]
     except (KeyError, ValueError) as e:
         raise InputError(f"{where}: malformed metadata: {_why(e)}", path=path) from None
+    for field, value, ok in (
+        ("channels", roles, isinstance(roles, list) and all(isinstance(r, str) for r in roles)),
+        (
+            "units",
+            units,
+            isinstance(units, dict) and all(isinstance(u, str) for u in units.values()),
+        ),
+        ("metadata", trial_meta, isinstance(trial_meta, dict)),
+    ):
+        if not ok:
+            kind_of = {"channels": "a list of names", "units": "an object of unit names"}
+            raise InputError(
+                f"{where}: malformed metadata: {field!r} is {found(value)}, not "
+                f"{kind_of.get(field, 'an object')}",
+                path=path,
+            )
+    if len(set(roles)) != len(roles):
+        raise InputError(f"{where}: malformed metadata: a channel is listed twice", path=path)
     channel = by_topic.get(topic)
     if channel is None:
         raise InputError(f"{where}: no channel on topic {topic!r}", path=path)
@@ -332,7 +419,9 @@ def _check_schema(schema, channel, keys: list[str], where: str, path: Path) -> N
 
 
 def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list[np.ndarray]:
-    table = []
+    # Straight into one float64 table: a list of Python lists of floats for 10 M rows would
+    # take gigabytes.
+    table = np.empty((len(rows), len(keys)), dtype=np.float64)
     for k, row in enumerate(rows):
         try:
             sample = json.loads(row)
@@ -341,12 +430,17 @@ def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list
             raise InputError(
                 f"{where}, sample {k}: no {e.args[0]!r} in the message", path=path
             ) from None
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, RecursionError) as e:
             raise InputError(f"{where}, sample {k}: bad message: {_why(e)}", path=path) from None
         if not all(type(v) in (float, int) for v in values):  # bool is not a number here
-            raise InputError(f"{where}, sample {k}: a value is not a number: {values}", path=path)
-        table.append(values)
-    columns = list(np.array(table, dtype=np.float64).reshape(len(rows), len(keys)).T)
+            raise InputError(
+                f"{where}, sample {k}: a value is not a number: {found(values)}", path=path
+            )
+        try:
+            table[k] = values
+        except OverflowError:  # an integer past 1e308
+            raise InputError(f"{where}, sample {k}: a value is out of range", path=path) from None
+    columns = list(table.T)
     # JSON from other writers may hold NaN or Infinity, which json.loads accepts.
     for key, column in zip(keys, columns, strict=True):
         bad = np.flatnonzero(~np.isfinite(column))
@@ -367,3 +461,4 @@ def _check_time(time: np.ndarray, where: str, path: Path) -> None:
             f"(previous sample: {float(time[k - 1])!r} s)",
             path=path,
         )
+    check_spacing(time, where, path=path)

@@ -17,6 +17,24 @@ KINDS = ("chirp", "free_swing", "step", "sine", "walking", "closed_loop", "open_
 JOINTS = ("rotary", "prismatic")
 
 
+def check_spacing(time: np.ndarray, where: str, *, path=None) -> None:
+    """`InputError` if the median spacing of a strictly increasing time axis [s] is not a
+    sample rate diffsim can compute with (`MIN_SAMPLE_RATE` to `MAX_SAMPLE_RATE`): a denormal
+    spacing (1e-320 s), a unit typo, a time column of 1e300 s steps."""
+    from ._errors import InputError
+    from ._units import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
+
+    spacing = float(np.median(np.diff(time)))
+    with np.errstate(divide="ignore", over="ignore"):
+        rate = float(np.float64(1.0) / np.float64(spacing))
+    if not MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE:
+        raise InputError(
+            f"{where}: the median time step {spacing:g} s is a sample rate of {rate:g} Hz, "
+            f"outside {MIN_SAMPLE_RATE:g} to {MAX_SAMPLE_RATE:g} Hz (time in another unit?)",
+            path=path,
+        )
+
+
 def _frozen(a) -> np.ndarray:
     a = np.array(a, dtype=np.float64)  # a copy: the caller's array stays theirs
     a.setflags(write=False)

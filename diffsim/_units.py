@@ -37,6 +37,9 @@ UNITS = tuple(_TO_SI)
 # The largest sample rate taken as meant [Hz]: above it a rate is a typo (1e12) or a period
 # given as a rate, and k / rate time grids or per-tick buffers would not fit in memory.
 MAX_SAMPLE_RATE = 1e7
+# The smallest [Hz]: one sample in 1000 s. Below it the spacing is a unit mix-up (time in
+# 1e300 s steps) and every rate-derived number (periods, horizons, margins) over- or underflows.
+MIN_SAMPLE_RATE = 1e-3
 
 # role -> SI unit for (rotary, prismatic)
 _ROLE_UNITS: dict[str, tuple[str, str]] = {

@@ -37,11 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import warnings
 
     from .._errors import InputError
-    from .._files import check_writable
+    from .._files import check_writable, parse_json
     from .._importers import import_log
     from .._mcap import write_recording
     from ._text import printable
@@ -50,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     controller = None
     if args.controller is not None:
         try:
-            controller = json.loads(args.controller)
+            controller = parse_json(args.controller)
         except ValueError as e:
             raise InputError(f"--controller is not JSON: {e}") from None
         if not isinstance(controller, dict):
