@@ -179,20 +179,26 @@ def jsonable(value: Any) -> Any:
     return value
 
 
-def check_finite(document: Any, what: str, *, path=None, where: str = "") -> None:
+OUT_OF_RANGE = (
+    "an input is out of the range this computes in (a value near 1e300 or 1e-300, an extreme rate?)"
+)
+
+
+def check_finite(document: Any, what: str, *, path=None, hint: str = "", where: str = "") -> None:
     """`InputError` naming the first field of `document` (dicts, lists, numbers) that is NaN
     or infinite: every number diffsim writes or prints is finite, or the command says why it
-    is not. `what` says what was being done ("cannot write", "the answer")."""
+    is not. `what` says what was being done ("cannot write", "--controller"); `hint` why."""
     if isinstance(document, Mapping):
         for key, value in document.items():
-            check_finite(value, what, path=path, where=f"{where}.{key}" if where else str(key))
+            field = f"{where}.{key}" if where else str(key)
+            check_finite(value, what, path=path, hint=hint, where=field)
     elif isinstance(document, list | tuple):
         for k, value in enumerate(document):
-            check_finite(value, what, path=path, where=f"{where}[{k}]")
+            check_finite(value, what, path=path, hint=hint, where=f"{where}[{k}]")
     elif isinstance(document, float | np.floating) and not math.isfinite(document):
         raise InputError(
-            f"{what}: {where or 'the value'} is {document}, not a finite number; an input is "
-            "out of the range this computes in (a value near 1e300 or 1e-300, an extreme rate?)",
+            f"{what}: {where or 'the value'} is {document}, not a finite number"
+            + (f"; {hint}" if hint else ""),
             path=path,
         )
 
@@ -200,7 +206,7 @@ def check_finite(document: Any, what: str, *, path=None, where: str = "") -> Non
 def write_json(path: str | os.PathLike, document: Any, *, force: bool = False) -> None:
     """Write `document` as indented JSON, atomically; `InputError` naming the field if a
     number in it is not finite (JSON has no NaN; null would hide it)."""
-    check_finite(document, "cannot write", path=path)
+    check_finite(document, "cannot write", path=path, hint=OUT_OF_RANGE)
     with atomic_open(path, "w", force=force) as f:
         json.dump(document, f, indent=2, allow_nan=False)
         f.write("\n")

@@ -61,6 +61,10 @@ class TrialData:
         return len(self.position)
 
 
+# The largest |value| of a position [rad, m] or torque [N m, N] taken as meant.
+MAX_MAGNITUDE = 1e6
+
+
 def trial_data(trial: Trial, *, source: str = "") -> TrialData:
     """Check a recorded trial and take what a fit needs; `InputError` naming what is wrong."""
     where = f"{source}: trial {trial.name!r}" if source else f"trial {trial.name!r}"
@@ -83,7 +87,18 @@ def trial_data(trial: Trial, *, source: str = "") -> TrialData:
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
                 raise InputError(f"{where}, channel {role!r}, sample {bad[0]}: not finite")
+            big = np.flatnonzero(np.abs(values) > MAX_MAGNITUDE)
+            if big.size:  # squared in the residuals, 1e300 overflows to inf, then NaN
+                raise InputError(
+                    f"{where}, channel {role!r}, sample {big[0]}: {values[big[0]]:g} is beyond "
+                    f"+-{MAX_MAGNITUDE:g} SI units (a scale or unit error?)"
+                )
             channels[role] = values
+    if np.ptp(channels["position"]) == 0:
+        raise InputError(
+            f"{where}, channel 'position': constant ({channels['position'][0]:g}) over the whole "
+            "trial: no motion to identify from"
+        )
     controller = trial.metadata.get("controller")
     if controller is not None and controller.get("type") not in (None, "playback"):
         if "reference" not in channels:

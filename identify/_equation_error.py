@@ -75,8 +75,13 @@ def default_cutoff(sample_period: float) -> float:
 def _decimate(x: np.ndarray, factor: int) -> np.ndarray:
     if factor == 1:
         return x
-    # Chebyshev I of order 8 at 0.8 f_nyq / factor, forwards and backwards, as MATLAB's decimate.
-    return scipy.signal.decimate(x, factor, ftype="iir", zero_phase=True, axis=0)
+    # Chebyshev I of order 8 at 0.8 f_nyq / factor, forwards and backwards, as MATLAB's decimate
+    # (scipy's `decimate`, written out so that a trial shorter than its 27-sample edge padding,
+    # 50 to 127 samples at high factors, pads by what it has instead of raising).
+    sos = scipy.signal.cheby1(8, 0.05, 0.8 / factor, output="sos")
+    zeros = min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    padlen = min(3 * (2 * len(sos) + 1 - zeros), x.shape[0] - 1)  # sosfiltfilt's own, or less
+    return scipy.signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)[::factor]
 
 
 def _friction_columns(model: str, dq: np.ndarray, stribeck_velocity) -> dict:

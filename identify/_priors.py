@@ -57,6 +57,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import InputError
+from diffsim._errors import found
 
 DISTRIBUTIONS: dict[str, tuple[str, str]] = {
     "uniform": ("low", "high"),
@@ -169,19 +170,40 @@ def _spec(entry, key: str, path) -> PriorSpec:
         raise InputError(f"{where}: unknown keys {unknown} for {distribution} ({keys})", path=path)
     numbers = []
     for k in keys:
-        v = entry.get(k)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise InputError(f"{where}: {k} = {v!r} is not a finite number", path=path)
-        numbers.append(float(v))
+        v = _number(entry.get(k))
+        if v is None:
+            raise InputError(
+                f"{where}: {k} = {found(entry.get(k))} is not a finite number", path=path
+            )
+        numbers.append(v)
     spec = PriorSpec(distribution, *numbers)
     _check_spec(spec, where, path)
     return spec
+
+
+def _number(value) -> float | None:
+    """A TOML number as a float, None if it is not one or not finite (a 400-digit integer
+    is not: float() of it overflows)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        value = float(value)
+    except OverflowError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+# Student-t degrees of freedom: below 0.1 the density's tails are past any noise model (and
+# its log-density loses all precision: dof = 1e-300 gives NaN); above 1e6 it is the Gaussian.
+DOF_RANGE = (0.1, 1e6)
 
 
 def _check_spec(spec: PriorSpec, where: str, path) -> None:
     d, a, b = spec.distribution, spec.a, spec.b
     if d in ("uniform", "log-uniform") and not a < b:
         raise InputError(f"{where}: low {a:g} must be below high {b:g}", path=path)
+    if d == "uniform" and not math.isfinite(b - a):  # its density 1 / (high - low) is 0
+        raise InputError(f"{where}: high - low overflows ({a:g} to {b:g})", path=path)
     if d == "log-uniform" and not a > 0:
         raise InputError(f"{where}: a log-uniform prior needs low > 0, got {a:g}", path=path)
     if d == "log-normal" and not a > 0:
@@ -204,6 +226,8 @@ def read_priors(path: str | Path) -> tuple[dict[str, PriorSpec], Likelihood | No
         raise InputError("cannot be read (permission denied)", path=path) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"not valid TOML ({e})", path=path) from None
+    except RecursionError:
+        raise InputError("not valid TOML (nested too deeply)", path=path) from None
     likelihood = None
     if "likelihood" in document:
         likelihood = _likelihood(document.pop("likelihood"), path)
@@ -216,9 +240,13 @@ def _likelihood(entry, path) -> Likelihood:
     noise = entry.get("noise", "gaussian")
     if noise not in NOISE_FAMILIES:
         raise InputError(f"[likelihood]: noise {noise!r} is not one of {NOISE_FAMILIES}", path=path)
-    dof = entry.get("dof", 5.0)
-    if isinstance(dof, bool) or not isinstance(dof, int | float) or not dof > 0:
-        raise InputError(f"[likelihood]: dof = {dof!r} must be a number > 0", path=path)
+    dof = _number(entry.get("dof", 5.0))
+    if dof is None or not DOF_RANGE[0] <= dof <= DOF_RANGE[1]:
+        raise InputError(
+            f"[likelihood]: dof = {found(entry.get('dof'))} must be a number from "
+            f"{DOF_RANGE[0]:g} to {DOF_RANGE[1]:g}",
+            path=path,
+        )
     residuals = entry.get("residuals", "autocorrelated")
     if residuals not in RESIDUALS:
         raise InputError(

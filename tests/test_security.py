@@ -55,12 +55,25 @@ def test_the_mat_reader_imports_nothing_from_the_working_directory(tmp_path, mon
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("node", ["/dev/null", "fifo"])
-def test_an_output_onto_a_device_or_fifo_is_refused_even_with_force(node, tmp_path, capsys):
+def _device(tmp_path):
+    """A character device like /dev/null, in tmp_path: a test of a broken writer must not
+    replace the machine's /dev/null (as root, the old writer did)."""
+    node = tmp_path / "null"
+    try:
+        os.mknod(node, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    except PermissionError:
+        pytest.skip("making a device node needs root")
+    return node
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo"])
+def test_an_output_onto_a_device_or_fifo_is_refused_even_with_force(kind, tmp_path, capsys):
     recording = _recording(tmp_path / "rec.mcap")
-    if node == "fifo":
+    if kind == "fifo":
         node = tmp_path / "fifo"
         os.mkfifo(node)
+    else:
+        node = _device(tmp_path)
     mode = os.stat(node).st_mode
     code, _, err = _run(f"export {recording} -o {node} --force", capsys)
     assert code == 2 and err.count("\n") == 1, err
@@ -70,10 +83,11 @@ def test_an_output_onto_a_device_or_fifo_is_refused_even_with_force(node, tmp_pa
 
 def test_an_output_symlink_to_a_device_is_refused(tmp_path, capsys):
     recording = _recording(tmp_path / "rec.mcap")
-    (tmp_path / "link").symlink_to("/dev/null")
+    device = _device(tmp_path)
+    (tmp_path / "link").symlink_to(device)
     code, _, err = _run(f"export {recording} -o {tmp_path / 'link'} --force", capsys)
-    assert code == 2 and "symbolic link to /dev/null, a character device" in err, err
-    assert stat.S_ISCHR(os.stat("/dev/null").st_mode) and (tmp_path / "link").is_symlink()
+    assert code == 2 and f"symbolic link to {device}, a character device" in err, err
+    assert stat.S_ISCHR(os.stat(device).st_mode) and (tmp_path / "link").is_symlink()
 
 
 def test_an_output_symlink_to_a_regular_file_replaces_that_file_and_says_so(tmp_path, capsys):

@@ -9,6 +9,7 @@ Two layouts are read:
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -18,9 +19,18 @@ from diffsim._files import read_npz
 from diffsim._model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
 from identify._priors import NOISE_PREFIX
 
+# Tuning simulates every sample each iteration: a posterior beyond this many is thinned by
+# its writer (identify keeps a few thousand), not given to the optimiser whole.
+MAX_SAMPLES = 100_000
 
-def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
-    """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample."""
+
+def load_posterior(
+    path: str | Path, parameters: Collection[str] | None = None
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample.
+
+    `parameters`: the model's parameter names; a column naming another (gravity samples for
+    a model without gravity) would be silently ignored by the plant, so it is refused."""
     path = Path(path)
     arrays = read_npz(path, "posterior samples file")
     if "samples" in arrays:
@@ -50,6 +60,21 @@ def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
     samples, names = samples[:, keep], tuple(names[j] for j in keep)
     if not names:
         raise diffsim.InputError("holds no joint parameters to be robust over", path=path)
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise diffsim.InputError(f"parameter {twice[0]!r} names more than one column", path=path)
+    if parameters is not None and (extra := [n for n in names if n not in parameters]):
+        raise diffsim.InputError(
+            f"parameter {extra[0]!r} is not a parameter of the model "
+            f"({', '.join(parameters)}): its samples would be ignored",
+            path=path,
+        )
+    if samples.shape[0] > MAX_SAMPLES:
+        raise diffsim.InputError(
+            f"holds {samples.shape[0]} samples; tuning takes at most {MAX_SAMPLES} "
+            "(thin the chain: every k-th sample)",
+            path=path,
+        )
     return _checked(samples, names, path), names
 
 

@@ -57,8 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     def show(message, category, filename, lineno, file=None, line=None) -> None:
         if issubclass(category, DeprecationWarning | PendingDeprecationWarning | ImportWarning):
             shown(message, category, filename, lineno, file, line)  # for developers, not users
-        else:
-            say("warning: ", message)  # a warning no command printed itself: one line too
+        elif not issubclass(category, RuntimeWarning):  # numpy's "invalid value": the NaN
+            say("warning: ", message)  # is caught where it would be written or printed
 
     shown, warnings.showwarning = warnings.showwarning, show
     terminate = _on_sigterm()

@@ -199,9 +199,11 @@ def run(args: argparse.Namespace) -> int:
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
     from .._files import check_writable, output_set, write_json
+    from ._rate import check_seed
     from ._text import markup, printable
 
     check_writable(args.output, force=args.force)  # before any work
+    check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
         from identify._posterior import mcmc_request
@@ -230,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
             bounds=bounds,
             validate=validate,
             window=window,
-            progress=lambda stage: status.update(stage),
+            progress=lambda stage: status.update(markup(stage)),
             bootstrap=args.bootstrap,
             seed=args.seed,
             bootstrap_block=args.bootstrap_block,

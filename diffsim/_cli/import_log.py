@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     import warnings
 
     from .._errors import InputError
-    from .._files import check_writable, parse_json
+    from .._files import check_finite, check_writable, parse_json
     from .._importers import import_log
     from .._mcap import write_recording
     from ._text import printable
@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--controller is not JSON: {e}") from None
         if not isinstance(controller, dict):
             raise InputError("--controller must be a JSON object, e.g. '{\"kp\": 1.0}'")
+        check_finite(controller, "--controller")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         recording = import_log(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 HELP = "passivity and coupled-stability limits and margins of PD gains (with a region plot)"
+MAX_DELAY_SAMPLES = 1000
 
 
 def floats(text: str) -> list[float]:
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     jax.config.update("jax_enable_x64", True)
     from .._errors import InputError
-    from .._files import atomic_open, check_writable
+    from .._files import OUT_OF_RANGE, atomic_open, check_finite, check_writable
     from .._model import load_model
 
     model = load_model(args.model)
@@ -83,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         check_writable(args.output, force=args.force)
     kp, kd = _gains(args, model)
+    if args.delay * rate > MAX_DELAY_SAMPLES:  # the loop's polynomial has a root per sample
+        raise InputError(
+            f"--delay {args.delay} s is {args.delay * rate:.6g} samples at {rate:g} Hz; the "
+            f"stability check takes at most {MAX_DELAY_SAMPLES}"
+        )
     from tune._check import check_gains
 
     answer = check_gains(
@@ -95,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         human_damping=args.human_damping,
         quantisation=args.quantisation,
     )
+    # NaN margins would print as "nan" and read as "stable: NO"; say why instead.
+    check_finite(answer, "the answer", path=args.model, hint=OUT_OF_RANGE)
     if args.output:
         from tune import regions_figure
 

@@ -70,6 +70,10 @@ def _check_options(args) -> None:
     for name in ("substeps", "strides"):
         if getattr(args, name) < 1:
             bad(name, getattr(args, name), "must be 1 or more")
+    from .._bounds import check_size
+
+    samples = (args.duration or 10.0) * (args.rate or 1000.0)  # a trial's default: 10 s or less
+    check_size(samples, args.substeps, what="--duration x --rate, --substeps")
 
 
 def _options(args) -> dict:
@@ -116,9 +120,11 @@ def run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)
     from .._files import check_writable
     from .._mcap import read_recording, write_recording
+    from ._rate import check_seed
     from ._text import printable
 
     check_writable(args.output, force=args.force)
+    check_seed(args.seed)
     _check_options(args)
     if args.replay:
         from .._errors import InputError

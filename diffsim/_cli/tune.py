@@ -103,12 +103,22 @@ def run(args: argparse.Namespace) -> int:
     import tune
     from tune._posterior import load_posterior
 
+    from .._bounds import check_size
+
+    if not args.reference:
+        check_size(args.duration * rate, args.substeps, what="--duration x --rate, --substeps")
     joint = model.joint
     structure, baseline = _structure(args, model)
     task = _task(args, joint, rate)
     samples = names = None
     if args.posterior:
-        samples, names = load_posterior(args.posterior)
+        samples, names = load_posterior(args.posterior, model.document.get("parameters", {}))
+        check_size(
+            task.inputs.reference.shape[-1],
+            args.substeps,
+            len(samples),
+            what="--duration x --rate, --substeps, samples of --posterior",
+        )
     margin = 0.1 * float(joint.total_damping) if args.margin is None else args.margin
     result = tune.tune(
         joint,
@@ -209,6 +219,7 @@ def _reference(path, trial_name, rate):
     """The reference (else position) channel of a recorded trial, resampled to `rate`."""
     import numpy as np
 
+    from .._bounds import check_size
     from .._errors import InputError
     from .._mcap import read_recording
     from .._simulate import trial_inputs
@@ -231,6 +242,7 @@ def _reference(path, trial_name, rate):
             f"trial {trial.name!r}, channel {role!r}, sample {k}: {values[k]}", path=path
         )
     time = np.asarray(trial.time, dtype=float)
+    check_size((time[-1] - time[0]) * rate, what=f"{path}: trial {trial.name!r} at {rate:g} Hz")
     grid = time[0] + np.arange(int(np.floor((time[-1] - time[0]) * rate)) + 1) / rate
     if grid.size < 2:
         raise InputError(f"trial {trial.name!r} is too short to track", path=path)
