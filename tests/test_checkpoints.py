@@ -16,7 +16,7 @@ import pytest
 
 from diffsim import InputError
 from diffsim._files import atomic_open, output_set, write_json
-from identify import _mcmc
+from identify.bayes import _mcmc
 from tests.conftest import ROOT
 from tests.test_mcmc import _start, gaussian
 
@@ -111,7 +111,7 @@ def test_a_corrupt_checkpoint_is_an_input_error(change, fragment, tmp_path):
 
 
 def test_a_fresh_run_never_replaces_a_checkpoint_without_force(tmp_path):
-    from identify._posterior import mcmc_request
+    from identify.bayes._posterior import mcmc_request
 
     out = tmp_path / "m.json"
     (tmp_path / "m.mcmc-checkpoint.npz").write_bytes(b"700 steps of work")
@@ -123,7 +123,7 @@ def test_a_fresh_run_never_replaces_a_checkpoint_without_force(tmp_path):
 def test_resume_completes_a_half_written_set(tmp_path):
     """Samples renamed, MODEL.json not (a kill between the renames): --resume redoes them; a
     complete set (MODEL.json there) still needs --force."""
-    from identify._posterior import mcmc_request
+    from identify.bayes._posterior import mcmc_request
 
     out = tmp_path / "m.json"
     (tmp_path / "m.mcmc-checkpoint.npz").write_bytes(b"chain")
@@ -156,7 +156,7 @@ SIGTERMED = textwrap.dedent(
     import sys, types
     import numpy as np
     import diffsim._cli as cli
-    from identify import _mcmc
+    from identify.bayes import _mcmc
 
     def run(args):
         log_prob = lambda x: -0.5 * np.sum(x**2, axis=1)

@@ -132,7 +132,7 @@ def test_a_non_utf8_file_name_is_printed_not_a_crash(tmp_path, capsys):
 
 def test_pickles_in_posterior_samples_are_refused(tmp_path, capsys):
     from diffsim._joint import Joint
-    from diffsim._model import model_document
+    from diffsim.documents.model import model_document
 
     model = tmp_path / "model.json"
     doc = model_document(Joint(inertia=0.01, damping=0.1), names=["inertia", "damping"])

@@ -1,4 +1,5 @@
-"""Model files: the JSON that `identify` writes and `simulate`, `passivity` and `tune` read.
+"""MODEL: the JSON that `identify` writes and `simulate`, `passivity`, `tune`, `export` and
+`report` read.
 
     {"version": 1, "joint": "rotary", "friction": "stribeck",
      "parameters": {"inertia": {"value": 0.07, "unit": "kg m^2", "std": ..., "ci95": [lo, hi]},
@@ -18,12 +19,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from . import controllers as C
-from ._errors import InputError
-from ._files import read_json
-from ._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
-from ._sensor import Sensor
-from ._units import MAX_SAMPLE_RATE, parameter_unit
+from .. import controllers as C
+from .._errors import InputError
+from .._files import read_json
+from .._joint import FRICTIONS, JOINT_KINDS, TERMS, Drive, HardStops, Joint, replace
+from .._sensor import Sensor
+from .._units import MAX_SAMPLE_RATE, parameter_unit
 
 VERSION = 1
 

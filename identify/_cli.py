@@ -101,11 +101,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _trials(paths, names, joint):
     """The trials of the recordings at `paths` (those called `names`, if given), walking trials
     expanded to `joint`'s swings, each checked now and named by its file (not after a fit)."""
+    from diffsim._errors import InputError
+    from diffsim._mcap import read_recording
     from identify._data import trial_data
     from identify._walking import expand
-
-    from .._errors import InputError
-    from .._mcap import read_recording
 
     recorded = [(path, t) for path in paths for t in read_recording(path).trials]
     if names:
@@ -194,19 +193,18 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
+    from diffsim._cli._rate import check_seed
+    from diffsim._cli._text import markup, printable
+    from diffsim._files import check_writable, output_set, write_json
     from identify import identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
-
-    from .._files import check_writable, output_set, write_json
-    from ._rate import check_seed
-    from ._text import markup, printable
 
     check_writable(args.output, force=args.force)  # before any work
     check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
-        from identify._posterior import mcmc_request
+        from identify.bayes._posterior import mcmc_request
 
         request = mcmc_request(
             args.output,
@@ -241,7 +239,7 @@ def run(args: argparse.Namespace) -> int:
     document = result_document(result)
     with output_set():  # the samples, then MODEL.json: renamed together once both are written
         if request is not None:
-            from identify._posterior import sample_for_model
+            from identify.bayes._posterior import sample_for_model
 
             document, posterior = sample_for_model(
                 result,
@@ -262,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
 def _summary(console, result, output) -> None:
     from rich.table import Table
 
-    from ._text import markup
+    from diffsim._cli._text import markup
 
     fit = result.chosen
     table = Table(title=markup(f"{result.joint} joint, {fit.friction} friction -> {output}"))
