@@ -61,7 +61,9 @@ def attack(name: str, argv, expect: int = 2, check=None, outputs=()) -> None:
         ok = bool(check(code, out, err))
     line = (err.strip().splitlines() or [""])[-1][:150]
     RESULTS.append((name, ok, line))
-    print(f"{'ok  ' if ok else 'FAIL'} {name} [exit {code}, {time.perf_counter() - started:.1f} s] {line}")
+    print(
+        f"{'ok  ' if ok else 'FAIL'} {name} [exit {code}, {time.perf_counter() - started:.1f} s] {line}"
+    )
 
 
 def recording(path, *, n=400, rate=1000.0, name="chirp", position=None, time_=None, unit="rad",
@@ -79,7 +81,9 @@ def model_file(path, **parameters):
         "version": 1,
         "joint": "rotary",
         "friction": "viscous",
-        "parameters": {k: {"value": v} for k, v in ({"inertia": 0.01, "damping": 0.1} | parameters).items()},  # fmt: skip
+        "parameters": {
+            k: {"value": v} for k, v in ({"inertia": 0.01, "damping": 0.1} | parameters).items()
+        },  # fmt: skip
         "controller": {"type": "pd", "sample_rate": 1000.0, "kp": 5.0, "kd": 0.05},
     }
     Path(path).write_text(json.dumps(doc))
@@ -174,7 +178,7 @@ def data_and_fits(good, model):
     from tests.bad_inputs.make_corpus import forge
 
     t300 = W / "t300.mcap"  # write_recording itself refuses such times: forged
-    t300.write_bytes(forge(rows=[{"t": k * 1e300, "position": 0.01 * np.sin(k), "torque": np.cos(k)} for k in range(400)], document={"samples": "400"}))  # fmt: skip
+    t300.write_bytes(forge(rows=[json.dumps({"t": k * 1e300, "position": 0.01 * np.sin(k), "torque": np.cos(k)}).encode() for k in range(400)]))  # fmt: skip
     attack("identify: t = k * 1e300 s", f"identify {t300} --friction viscous -o {W / 't.json'}", 2, None, [W / "t.json"])  # fmt: skip
     csv = W / "denormal.csv"
     csv.write_text("t,q\n" + "".join(f"{k * 5e-324!r},{0.01 * k}\n" for k in range(50)))
@@ -216,7 +220,9 @@ def passivity_and_tune(good, model):
     two = recording(W / "two.mcap", n=2, time_=[0.0, 1e7], position=np.array([0.0, 0.1]), torque=np.zeros(2))  # fmt: skip
     attack("tune --reference: 2 samples over 1e7 s", f"tune {model} --task track --reference {two} -o {W / 'g.json'} --maxiter 1", 2, None, [W / "g.json"])  # fmt: skip
     million = W / "million.npz"
-    np.savez(million, inertia=0.01 + 1e-4 * rng.random(10**6), damping=0.1 + 1e-3 * rng.random(10**6))
+    np.savez(
+        million, inertia=0.01 + 1e-4 * rng.random(10**6), damping=0.1 + 1e-3 * rng.random(10**6)
+    )
     attack("tune --posterior of 1 M samples", f"tune {model} --task impedance --posterior {million} -o {W / 'g.json'} --maxiter 1", 2, None, [W / "g.json"])  # fmt: skip
     bomb = W / "bomb.npz"
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:

@@ -44,6 +44,7 @@ READERS = {
         "tune {input} --task impedance -o {out}.json --maxiter 1",
     ],
     "gains": ["report {model} --gains {input} -o {out}.html"],
+    "report": ["report {input} -o {out}.html"],  # MODEL.json fine for a model, not a report
     "posterior": ["tune {model} --task impedance --posterior {input} -o {out}.json --maxiter 1"],
 }
 

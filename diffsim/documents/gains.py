@@ -22,9 +22,30 @@ from .._files import read_json
 VERSION = 1
 
 
+def _schema():
+    from .._units import MAX_SAMPLE_RATE
+    from ._schema import ANY, MapOf, Number, Obj, String
+
+    gain = Obj({"value": Number(), "unit": String()}, ("value",))
+    return Obj(
+        {
+            "version": Number(),
+            "controller": String(),
+            "task": String(),
+            "sample_rate": Number(1e-3, MAX_SAMPLE_RATE),
+            "baseline": MapOf(gain),
+            "constraints": MapOf(ANY),
+            "performance": MapOf(ANY),
+            "baseline_performance": MapOf(ANY),
+        }
+    )
+
+
 def check_gains(document: Any, *, path=None) -> dict:
-    """`document` if each gain is an object with a finite number "value"; `InputError` naming
-    the file and the gain otherwise."""
+    """`document` if each gain is an object with a finite number "value" and the rest fits
+    the schema of what a report reads; `InputError` naming the file and the field otherwise."""
+    from ._schema import check
+
     section = document.get("gains", {})
     if not isinstance(section, dict):
         raise InputError(f"'gains' must be an object, got {section!r}", path=path)
@@ -34,7 +55,7 @@ def check_gains(document: Any, *, path=None) -> dict:
             raise InputError(f"gain {name!r} must be an object with a number 'value'", path=path)
         if not math.isfinite(value):
             raise InputError(f"gain {name!r}: value {value} is not finite", path=path)
-    return document
+    return check(document, _schema(), path=path)
 
 
 def read_gains(path: str | os.PathLike) -> dict:

@@ -232,6 +232,78 @@ def parse_model(document: Mapping[str, Any], *, path=None) -> Model:
     return Model(joint, controller, rate, sensor, document)
 
 
+def _report_schema():
+    """What the report reads of a MODEL.json beyond `parse_model`: the fit's account."""
+    from ._schema import ANY, Boolean, Columns, ListOf, MapOf, Maybe, Number, Obj, String
+
+    number = Maybe(Number())  # null: a figure the fit could not estimate (jsonable)
+    stats = Obj({k: Number() for k in ("mean", "std", "q05", "q95")}, ("mean", "std", "q05", "q95"))
+    parameter = Obj(
+        {
+            "value": Number(),
+            "std": number,
+            "unit": String(),
+            "fixed": Boolean(),
+            "ci95": ListOf(number),
+            "posterior": stats,
+        },
+        ("value",),
+    )
+    metrics = Obj(
+        {k: number for k in ("fit_percent", "rmse", "relative_error_percent")}
+        | {"ljung_box": Obj({"p_value": number})}
+    )
+    trial = Obj(
+        {
+            "name": String(),
+            "kind": String(),
+            "samples": Number(0, integer=True),
+            "metrics": metrics,
+            "trace": Columns(("time", "measured", "predicted")),
+        },
+        ("name",),
+    )
+    band = Columns(("time", "q05", "q50", "q95"), {"draws": Number(0, integer=True)})
+    mcmc = Obj(
+        {
+            "warnings": ListOf(String()),
+            "predictive": MapOf(band),
+            "autocorrelation_time": MapOf(number),
+            "effective_sample_size": MapOf(number),
+            "priors": MapOf(Obj({"distribution": String()})),
+            "samples_file": String(file_name=True),
+            "burn_in": Number(0, integer=True),
+        }
+    )
+    return Obj(
+        {
+            "joint": String(),
+            "friction": String(),
+            "parameters": MapOf(parameter),
+            "free": ListOf(String()),
+            "correlation": ListOf(ListOf(number)),
+            "trials": ListOf(trial),
+            "validation": ListOf(trial),
+            "warnings": ListOf(String()),
+            "notes": ListOf(String()),
+            "mcmc": mcmc,
+            "frequency_response": MapOf(Obj({"measured": ANY})),
+            "optimiser": MapOf(ANY),
+            "criteria": MapOf(Obj({k: Number() for k in ("aic", "bic")}, ("aic", "bic"))),
+        },
+        ("parameters",),
+    )
+
+
+def check_report_document(document: Mapping[str, Any], *, path=None) -> Mapping[str, Any]:
+    """`parse_model`'s checks and the schema of everything else the report reads (its fit,
+    trials, metrics, MCMC account); `InputError` naming the file and the field."""
+    from ._schema import check
+
+    parse_model(document, path=path)
+    return check(document, _report_schema(), path=path)
+
+
 def load_model(path: str | Path) -> Model:
     """Read and validate a model file; `InputError` names the file and what is wrong."""
     return parse_model(read_json(path, "model"), path=Path(path))

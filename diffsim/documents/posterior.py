@@ -144,14 +144,41 @@ def write_samples(path: str | os.PathLike, posterior, *, force: bool = False) ->
 def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarray] | None:
     """Every array of the posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if
     the model names none or the file is absent."""
-    name = document.get("mcmc", {}).get("samples_file")
+    name = (document.get("mcmc") or {}).get("samples_file")  # checked: a bare file name
     if not name:
         return None
     path = Path(model_path).with_name(name)
     if not path.exists():
         return None
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
-    except (OSError, ValueError) as e:
-        raise diffsim.InputError(f"not a readable samples file ({e})", path=path) from None
+    arrays = read_npz(path, "posterior samples file")
+    return _checked_samples(arrays, path)
+
+
+# The arrays the report draws, with their dimensions (n samples, p names, steps, walkers).
+_REPORTED = {"samples": 2, "names": 1, "trace": 3, "trace_steps": 1}
+
+
+def _checked_samples(arrays: dict, path: Path) -> dict:
+    """The posterior's arrays if those the report draws are there, of consistent shapes and
+    finite; `InputError` naming the file and the array otherwise."""
+    for key, ndim in _REPORTED.items():
+        if key not in arrays or arrays[key].ndim != ndim:
+            raise diffsim.InputError(f"{key!r} is missing or not {ndim}-D", path=path)
+    samples, names, trace = arrays["samples"], arrays["names"], arrays["trace"]
+    if arrays["names"].dtype.kind != "U" or samples.dtype.kind not in "fiu":
+        raise diffsim.InputError("'names' must be strings and 'samples' numbers", path=path)
+    if samples.shape[1] != names.size or trace.shape[2] != names.size or samples.shape[0] < 1:
+        raise diffsim.InputError(
+            f"'samples' {samples.shape} and 'trace' {trace.shape} do not match the "
+            f"{names.size} names",
+            path=path,
+        )
+    if trace.shape[0] != arrays["trace_steps"].size:
+        raise diffsim.InputError("'trace' and 'trace_steps' differ in length", path=path)
+    for key in ("samples", "trace"):
+        bad = np.flatnonzero(
+            ~np.isfinite(np.asarray(arrays[key], dtype=np.float64)).all(-1).reshape(-1)
+        )
+        if bad.size:
+            raise diffsim.InputError(f"{key!r}, row {bad[0]}: not finite", path=path)
+    return arrays

@@ -56,6 +56,14 @@ def good_rows():
     return [[f"{t:.3f}", f"{q:.6f}"] for t, q in zip(TIME, POSITION, strict=True)]
 
 
+def log_cases_issue_20() -> None:
+    # Times in 1e-323 s steps (denormal: a rate of 1e323 Hz) and in 1e300 s steps.
+    rows = [[repr(k * 5e-324), f"{q:.6f}"] for k, q in enumerate(POSITION)]
+    case("denormal_time.csv", csv(rows), "log", "column 0 ('t')", "sample rate of", args=LOG)
+    rows = [[repr(k * 1e300), f"{q:.6f}"] for k, q in enumerate(POSITION)]
+    case("time_1e300.csv", csv(rows), "log", "column 0 ('t')", "1e-300 Hz", args=LOG)
+
+
 def log_cases() -> None:
     def with_cell(row, column, value):
         rows = good_rows()
@@ -212,6 +220,18 @@ def forge(
     return f.getvalue()
 
 
+def zstd_bomb() -> bytes:
+    """One chunk of 400 MiB of spaces, a few kB compressed (and true to its header)."""
+    f = io.BytesIO()
+    writer = Writer(f, compression=CompressionType.ZSTD, chunk_size=2**31, enable_data_crcs=True)
+    writer.start(profile="diffsim", library="corpus")
+    sid = writer.register_schema("diffsim.trial.chirp", "jsonschema", b"{}")
+    cid = writer.register_channel("/trials/chirp", "json", sid)
+    writer.add_message(cid, 0, b" " * (400 * 2**20), 0, 0)
+    writer.finish()
+    return f.getvalue()
+
+
 def good_rows_mcap() -> list[dict]:
     return [
         {"t": t, "position": q, "torque": u}
@@ -283,6 +303,19 @@ def mcap_content_cases() -> None:
     case("future_version.mcap", forge(head={"version": "99"}), "mcap", "format version 99")
     case("missing_trial.mcap", forge(head={"trials": json.dumps(["chirp", "walk"])}), "mcap", "trial 'walk'", "no diffsim.trial.walk metadata")  # fmt: skip
     case("duplicate_trial.mcap", forge(head={"trials": json.dumps(["chirp", "chirp"])}), "mcap", "trial 'chirp'", "more than once")  # fmt: skip
+    # Issue 20: wrongly typed or hostile metadata, shared topics, absurd times, a bomb.
+    case("channels_not_list.mcap", forge(document={"channels": "5"}), "mcap", "trial 'chirp'", "'channels' is 5, not a list of names")  # fmt: skip
+    case("unit_not_string.mcap", forge(document={"units": json.dumps({"position": 5, "torque": "N m"})}), "mcap", "trial 'chirp'", "'units' is")  # fmt: skip
+    case("deep_metadata.mcap", forge(document={"metadata": "[" * 3000 + "]" * 3000}), "mcap", "trial 'chirp'", "nested too deeply")  # fmt: skip
+    rows = good_rows_mcap()
+    rows[3] = json.dumps(rows[3]).replace(repr(rows[3]["position"]), "9" * 400).encode()
+    case("huge_integer.mcap", forge(rows=rows), "mcap", "trial 'chirp'", "sample 3", "out of range")  # fmt: skip
+    case("shared_topic.mcap", forge(trials=2, document={"topic": "/trials/chirp"}), "mcap", "name the same topic '/trials/chirp'")  # fmt: skip
+    rows = [
+        json.dumps({"t": k * 1e300, "position": 0.1, "torque": 0.0}).encode() for k in range(40)
+    ]
+    case("time_1e300.mcap", forge(rows=rows), "mcap", "trial 'chirp'", "sample rate of 1e-300 Hz")  # fmt: skip
+    case("zstd_bomb.mcap", zstd_bomb(), "mcap", "a compression bomb?")
 
 
 # -- model, gains and posterior files -----------------------------------------------------------
@@ -370,6 +403,15 @@ def model_cases() -> None:
     case("array.json", "[1, 2]", "model", "must hold a JSON object", report=True)
     case("latin1.json", js(model()).replace("kg m^2", "kg m\u00b2").encode("latin-1"), "model", "not valid JSON", report=True)  # fmt: skip
     case("truncated.json", js(model())[:70], "model", "not valid JSON", report=True)
+    case("deep.json", js(model(parameters="@")).replace('"@"', "[" * 3000 + "]" * 3000), "model", "nested too deeply", report=True)  # fmt: skip
+    case("integer_400_digits.json", js(model(parameters=param(inertia=123456789))).replace("123456789", "9" * 400), m, "parameter 'inertia'", "inf is not finite")  # fmt: skip
+    # Valid for every reader of the model, not for the report's (the fit's account).
+    r = "report"
+    case("mcmc_null.json", js(model() | {"mcmc": None}), r, "mcmc: expected an object, found None")  # fmt: skip
+    case("samples_file_in_dir.json", js(model(mcmc={"samples_file": "sub/x.npz"})), r, "mcmc.samples_file", "a file name beside this file")  # fmt: skip
+    case("trial_name_number.json", js(model(trials=[{"name": 5}])), r, "trials[0].name: expected a string, found 5")  # fmt: skip
+    case("trace_lengths.json", js(model(trials=[{"name": "a", "trace": {"time": [0, 1], "measured": [0], "predicted": [0, 1]}}])), r, "trials[0].trace", "lists of one length")  # fmt: skip
+    case("std_string.json", js(model(parameters=param(damping={"value": 0.1, "std": "small"}))), r, "parameters.damping.std: expected a number")  # fmt: skip
 
 
 def gains_cases() -> None:
@@ -379,6 +421,8 @@ def gains_cases() -> None:
     case("gains_section_list.json", js({"version": 1, "gains": [5.0, 0.05]}), "gains", "'gains'", "must be an object")  # fmt: skip
     case("gains_missing_value.json", js({"version": 1, "sample_rate": 1000.0, "gains": {"kp": {"unit": "N m/rad"}}}), "gains", "gain 'kp'", "'value'")  # fmt: skip
     case("gains_nan.json", js({"version": 1, "sample_rate": 1000.0, "gains": {"kp": {"value": math.nan}}}), "gains", "gain 'kp'", "not finite")  # fmt: skip
+    case("gains_rate_string.json", js({"version": 1, "sample_rate": "1 kHz", "gains": {"kp": {"value": 5.0}}}), "gains", "sample_rate: expected a number, found '1 kHz'")  # fmt: skip
+    case("gains_deep.json", '{"version": 1, "gains": ' + "[" * 3000 + "]" * 3000 + "}", "gains", "nested too deeply")  # fmt: skip
 
 
 def npz(**arrays) -> bytes:
@@ -401,6 +445,11 @@ def posterior_cases() -> None:
     case("posterior_no_parameters.npz", npz(x=inertia), "posterior", "neither 'samples' + 'names' nor arrays named after parameters")  # fmt: skip
     case("posterior_shape.npz", npz(samples=np.ones((5, 3)), names=np.array(["inertia", "damping"])), "posterior", "'samples' must be [n, p]")  # fmt: skip
     case("posterior_not_npz.npz", b"inertia,damping\n0.01,0.1\n", "posterior", "not a readable .npz file")  # fmt: skip
+    pickled = npz(samples=np.array([{"inertia": 0.01}] * 3, dtype=object), names=np.array(["inertia"]))  # fmt: skip
+    case("posterior_pickle.npz", pickled, "posterior", "holds Python objects (a pickle), which are never loaded")  # fmt: skip
+    case("posterior_extra_column.npz", npz(inertia=inertia, damping=damping, gravity=np.full(50, 1e300)), "posterior", "'gravity' is not a parameter of the model")  # fmt: skip
+    dup = npz(samples=np.c_[inertia, damping, damping], names=np.array(["inertia", "damping", "damping"]))  # fmt: skip
+    case("posterior_duplicate_names.npz", dup, "posterior", "'damping' names more than one column")  # fmt: skip
 
 
 def main() -> None:
@@ -408,6 +457,7 @@ def main() -> None:
         if old.suffix in (".csv", ".mat", ".mcap", ".json", ".npz"):
             old.unlink()
     log_cases()
+    log_cases_issue_20()
     mat_cases()
     mcap_cases()
     model_cases()

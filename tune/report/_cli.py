@@ -24,9 +24,10 @@ def run(args: argparse.Namespace) -> int:
     document = read_json(args.model, "model")
     if not isinstance(document.get("parameters"), dict) or not document["parameters"]:
         raise InputError("'parameters' must be a non-empty object", path=args.model)
-    from diffsim.documents.model import parse_model
+    from diffsim.documents.model import check_report_document
 
-    parse_model(document, path=args.model)  # the same checks as every other reader's
+    # parse_model's checks (every other reader's), then the schema of the rest it reads
+    check_report_document(document, path=args.model)
     from ._sections import gains_section, model_report
 
     gains = gains_section(read_gains(args.gains), document) if args.gains else None
