@@ -260,12 +260,17 @@ def read_npz(path: str | os.PathLike, what: str, *, max_bytes: int = MAX_NPZ_BYT
     try:
         with zipfile.ZipFile(path) as archive:
             total = sum(info.file_size for info in archive.infolist())
-        if total > max_bytes:
-            raise InputError(
-                f"{what} would inflate to {total / 1e9:.3g} GB, more than the "
-                f"{max_bytes / 1e9:.3g} GB a file of this kind may hold (a zip bomb?)",
-                path=path,
-            )
+    except FileNotFoundError:
+        raise InputError("no such file", path=path) from None
+    except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
+        raise InputError(f"not a readable .npz file ({e})", path=path) from None
+    if total > max_bytes:
+        raise InputError(
+            f"would inflate to {total / 1e9:.3g} GB, more than the {max_bytes / 1e9:.3g} GB "
+            f"a {what} may hold (a zip bomb?)",
+            path=path,
+        )
+    try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
     except FileNotFoundError:

@@ -139,7 +139,7 @@ def import_log(
         if s.role in ("position", "reference") and joint == "rotary" and s.unit in (None, "rad"):
             _warn_if_degrees(values[s.role], s, path)
     metadata: dict[str, Any] = {
-        "source": path.name,
+        "source": _utf8(path.name),
         "channels": [s.text for s in specs],
         "scales": scales,
     }
@@ -149,7 +149,9 @@ def import_log(
     if controller is not None:
         metadata["controller"] = dict(controller)
     trial_channels = {r: Channel(v, role_unit(r, joint)) for r, v in values.items()}
-    return Recording((Trial(name or path.stem, kind, joint, time, trial_channels, metadata),))
+    return Recording(
+        (Trial(name or _utf8(path.stem), kind, joint, time, trial_channels, metadata),)
+    )
 
 
 def _check_arguments(kind, joint, rate, skip_rows, channels) -> list[ChannelSpec]:
@@ -293,6 +295,7 @@ class _TextSource:
         if not rows:
             raise InputError("a header row but no data rows", path=path)
         _check_rectangular(rows, path)
+        _check_decimal_commas(rows, self.delimiter, path)
         self.lines = [n for n, _ in rows]
         self.rows = [cells for _, cells in rows]
         self.samples = len(rows)
@@ -469,6 +472,12 @@ def _load_mat(path: Path) -> dict[str, Any]:
     return pickle.loads(child.stdout)  # our own child's pickle of scipy's arrays
 
 
+def _utf8(name: str) -> str:
+    """A file name's bytes that are not UTF-8 (a Latin-1 name: lone surrogates in Python) as
+    U+FFFD: a recording's names and metadata are UTF-8 text."""
+    return name.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+
+
 def _finite_scale(value: float, text: str, role: str, path: Path) -> float:
     if not math.isfinite(value):
         raise InputError(f"{role}: scale {text!r} is not finite", path=path)
@@ -486,6 +495,26 @@ def _check_rectangular(rows: list[tuple[int, list[str]]], path: Path) -> None:
                 "(lines above the data to skip? --skip-rows)",
                 path=path,
             )
+
+
+def _check_decimal_commas(rows: list[tuple[int, list[str]]], delimiter, path: Path) -> None:
+    # "0,25" in a one-column log split at its comma is two integer columns, "0" and "25":
+    # a position of all zeros, silently. Told apart from a two-column integer log by the
+    # fraction's leading zero ("0,05"), which an integer column never writes.
+    if delimiter != "," or any(len(cells) != 2 for _, cells in rows):
+        return
+    cells = [c for _, row in rows for c in row]
+    if any(not c.lstrip("+-").isdigit() for c in cells):
+        return
+    n, (whole, fraction) = next(
+        ((n, row) for n, row in rows if len(row[1]) > 1 and row[1].startswith("0")), (0, ("", ""))
+    )
+    if n:
+        raise InputError(
+            f"line {n}: {whole},{fraction} looks like one number with a decimal comma; diffsim "
+            "reads decimal points (convert the commas, or give the columns as tab-separated)",
+            path=path,
+        )
 
 
 def _is_number(cell: str) -> bool:

@@ -318,6 +318,16 @@ OPTIONS += [  # non-physical --fix / --bounds values: refused before any recordi
     (FIT + "--bounds damping=nan:1", "--bounds damping=nan:1"),
     (FIT + "--fix inertia=1 --fix inertia=2", "--fix inertia is given twice"),
 ]
+OPTIONS += [  # issue 20: bounds and ranges checked before any work
+    ("passivity {model} --human-stiffness 1e308", "spectral_radius is nan, not a finite number"),
+    ("passivity {model} --rate 1e-9", "below 0.001 Hz"),
+    ("passivity {model} --delay 10", "10000 samples at 1000 Hz"),
+    (TUNE + "impedance --duration 1e7", "integrator steps, beyond"),
+    (TUNE + "impedance --substeps 100000000", "integrator steps, beyond"),
+    (SIMULATE + "--substeps 100000000", "integrator steps, beyond"),
+    (FIT + "--seed -1", "--seed -1 must be a whole number from 0 to 2^32 - 1"),
+    (FIT + "--mcmc --seed 4294967296", "--seed 4294967296 must be"),
+]
 # Accepted today (or a traceback); identify/ belongs to the identify work.
 # Refused before any fit: the trials are checked as they are read, PRIORS.toml when parsed.
 IDENTIFY_EARLY = [

@@ -99,7 +99,8 @@ def _trial_rows(trial: TrialData, model: str, grid, cutoff, names, fixed, min_sp
     """Decimated rows of one trial for every Stribeck velocity of `grid`: X [rows, grid,
     names] and y [rows, grid]. The filtering and decimation run once for the whole grid."""
     q, dq, ddq = filtered_states(trial.position, trial.sample_period, cutoff)
-    keep = slice(_BORDER, len(q) - _BORDER)
+    border = min(_BORDER, len(q) // 4)  # a short trial (50 samples) keeps half of itself
+    keep = slice(border, len(q) - border)
     q, dq, ddq = q[keep], dq[keep], ddq[keep]
     g = len(grid)
     columns = {"inertia": ddq, "damping": dq, "offset": np.ones_like(q)}

@@ -62,6 +62,8 @@ def log_cases_issue_20() -> None:
     case("denormal_time.csv", csv(rows), "log", "column 0 ('t')", "sample rate of", args=LOG)
     rows = [[repr(k * 1e300), f"{q:.6f}"] for k, q in enumerate(POSITION)]
     case("time_1e300.csv", csv(rows), "log", "column 0 ('t')", "1e-300 Hz", args=LOG)
+    comma = "".join(f"0,{round(abs(q) * 1000):03d}\n" for q in POSITION)  # one column, "0,479"
+    case("decimal_comma.csv", comma, "log", "line 1", "decimal comma", args=["--rate", "100", "--channel", "position=0"])  # fmt: skip
 
 
 def log_cases() -> None:
