@@ -196,3 +196,17 @@ def test_sigterm_checkpoints_like_ctrl_c_and_exits_143(tmp_path):
     with np.load(ckpt) as f:
         assert f["chain"].shape[0] == steps and steps % 50 != 0 or steps >= 50
     assert "continue with --resume" in saved[0]
+
+
+def test_a_fresh_tuning_never_replaces_its_checkpoint_without_force(tmp_path, capsys):
+    from diffsim import Joint, model_document
+    from diffsim._cli import main
+
+    model = tmp_path / "MODEL.json"
+    model.write_text(__import__("json").dumps(model_document(Joint(inertia=0.07, damping=0.42))))
+    checkpoint = tmp_path / "GAINS.tune-checkpoint.npz"
+    checkpoint.write_bytes(b"40 iterations of work")
+    argv = ["tune", str(model), "--rate", "1000", "--task", "track", "-o", str(tmp_path / "GAINS.json")]  # fmt: skip
+    assert main(argv) == 2
+    assert "pass --resume to continue it or --force" in capsys.readouterr().err
+    assert checkpoint.read_bytes() == b"40 iterations of work"

@@ -93,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
     if args.resume and not checkpoint.exists():
         raise InputError("--resume: no checkpoint to continue", path=checkpoint)
+    if not args.resume and not args.force and checkpoint.exists():
+        raise InputError(
+            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
+            "to start anew (replacing it)",
+            path=checkpoint,
+        )
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
