@@ -168,7 +168,7 @@ SIGTERMED = textwrap.dedent(
     command = types.ModuleType("long_chain")
     command.HELP, command.add_arguments, command.run = "a long chain", lambda p: None, run
     sys.modules["long_chain"] = command
-    cli.COMMANDS = {"chain": "long_chain"}
+    cli.commands = lambda: {"chain": "long_chain"}
     sys.exit(cli.main(["chain"]))
     """
 )
