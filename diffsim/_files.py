@@ -58,7 +58,7 @@ def check_writable(path: str | os.PathLike, *, force: bool) -> Path:
     if path.exists() and not stat.S_ISREG(path.stat().st_mode):
         raise InputError(f"is {_kind(path)}, not a regular file; give a file name", path=given)
     if path.exists() and not force:
-        raise InputError("exists; pass --force to replace it", path=given)
+        raise InputError("exists; pass force to replace it", path=given, parameter="force")
     if not path.parent.exists():
         raise InputError(f"directory {path.parent} does not exist", path=given)
     if not path.parent.is_dir():

@@ -41,13 +41,14 @@ def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
     values; `InputError` if it is missing, unreadable, or of another problem."""
     path = Path(path)
     if not path.exists():
-        raise InputError("--resume: no checkpoint to continue", path=path)
+        raise InputError("resume: no checkpoint to continue", path=path, parameter="resume")
     data = read_npz(path, "checkpoint")
     if str(data.get("fingerprint", "")) != key:
         raise InputError(
             "the checkpoint was written for another tuning problem (model, posterior, task, "
-            "bounds or options differ); drop --resume to start anew",
+            "bounds or options differ); drop resume to start anew",
             path=path,
+            parameter="resume",
         )
     shapes, treedef = jax.tree.flatten(template)
     leaves = []
