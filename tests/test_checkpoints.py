@@ -115,7 +115,7 @@ def test_a_fresh_run_never_replaces_a_checkpoint_without_force(tmp_path):
 
     out = tmp_path / "m.json"
     (tmp_path / "m.mcmc-checkpoint.npz").write_bytes(b"700 steps of work")
-    with pytest.raises(InputError, match="pass --resume to continue it or --force"):
+    with pytest.raises(InputError, match="pass resume to continue it or force"):
         mcmc_request(out)
     assert mcmc_request(out, resume=True).resume and mcmc_request(out, force=True).force
 
@@ -130,7 +130,7 @@ def test_resume_completes_a_half_written_set(tmp_path):
     (tmp_path / "m.posterior.npz").write_bytes(b"samples")
     assert mcmc_request(out, resume=True).resume
     out.write_text("{}")
-    with pytest.raises(InputError, match="exists; pass --force"):
+    with pytest.raises(InputError, match="exists; pass force"):
         mcmc_request(out, resume=True)
 
 

@@ -107,7 +107,11 @@ def _assert_one_line_or_ok(code, err, path):
         assert len(errors) == 1 and err.rstrip("\n").splitlines()[-1] == errors[0], err
 
 
-SETTINGS = settings(max_examples=int(os.environ.get("DIFFSIM_MUTATIONS", "120")), deadline=None, suppress_health_check=list(HealthCheck))
+SETTINGS = settings(
+    max_examples=int(os.environ.get("DIFFSIM_MUTATIONS", "120")),
+    deadline=None,
+    suppress_health_check=list(HealthCheck),
+)
 
 
 @SETTINGS

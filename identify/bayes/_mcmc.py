@@ -359,10 +359,7 @@ def run_chain(
         except KeyboardInterrupt:
             if path is not None and sampler.iteration:
                 write_checkpoint(path, sampler.backend, names, seed, problem)
-                say(
-                    f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with resume"
-                )
+                say(f"interrupted: {sampler.iteration} steps saved to {path}; continue with resume")
             raise
     if path is not None:
         write_checkpoint(path, sampler.backend, names, seed, problem)
