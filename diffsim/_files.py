@@ -263,7 +263,7 @@ def read_npz(path: str | os.PathLike, what: str, *, max_bytes: int = MAX_NPZ_BYT
     except FileNotFoundError:
         raise InputError("no such file", path=path) from None
     except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
-        raise InputError(f"not a readable .npz file ({e})", path=path) from None
+        raise InputError(f"not a readable {what} ({e})", path=path) from None
     if total > max_bytes:
         raise InputError(
             f"would inflate to {total / 1e9:.3g} GB, more than the {max_bytes / 1e9:.3g} GB "
@@ -283,6 +283,6 @@ def read_npz(path: str | os.PathLike, what: str, *, max_bytes: int = MAX_NPZ_BYT
                 f"not a {what}: it holds Python objects (a pickle), which are never loaded",
                 path=path,
             ) from None
-        raise InputError(f"not a readable .npz file ({e})", path=path) from None
+        raise InputError(f"not a readable {what} ({e})", path=path) from None
     except (OSError, EOFError, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
-        raise InputError(f"not a readable .npz file ({e})", path=path) from None
+        raise InputError(f"not a readable {what} ({e})", path=path) from None

@@ -43,7 +43,7 @@ def load_posterior(
     `parameters`: the model's parameter names; a column naming another (gravity samples for
     a model without gravity) would be silently ignored by the plant, so it is refused."""
     path = Path(path)
-    arrays = read_npz(path, "posterior samples file")
+    arrays = read_npz(path, ".npz file")
     if "samples" in arrays:
         samples = arrays["samples"]
         names = tuple(str(n) for n in np.atleast_1d(arrays.get("names", np.array([]))))
@@ -150,7 +150,7 @@ def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarra
     path = Path(model_path).with_name(name)
     if not path.exists():
         return None
-    arrays = read_npz(path, "posterior samples file")
+    arrays = read_npz(path, ".npz file")
     return _checked_samples(arrays, path)
 
 
