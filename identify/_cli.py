@@ -216,12 +216,15 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from diffsim._files import check_writable, write_json
+    from diffsim._cli._rate import check_seed
+    from diffsim._cli._text import markup, printable
+    from diffsim._files import check_writable, output_set, write_json
     from identify import FitOptions, identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
     check_writable(args.output, force=args.force)  # before any work
+    check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
         from identify.bayes._posterior import mcmc_request
@@ -259,23 +262,28 @@ def run(args: argparse.Namespace) -> int:
                 bootstrap=args.bootstrap,
                 bootstrap_block=args.bootstrap_block,
                 seed=args.seed,
-                progress=lambda stage: status.update(stage),
+                progress=lambda stage: status.update(markup(stage)),
             )
         )
     document = result_document(result)
-    if request is not None:
-        from identify.bayes._posterior import sample_for_model
+    with output_set():  # the samples, then MODEL.json: renamed together once both are written
+        if request is not None:
+            from identify.bayes._posterior import sample_for_model
 
-        document, posterior = sample_for_model(
-            result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
-        )
-        for warning in document["mcmc"]["warnings"]:
-            print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
-    write_json(args.output, document, force=args.force)
+            document, posterior = sample_for_model(
+                result,
+                document,
+                request,
+                progress=console.is_terminal,
+                say=lambda m: console.print(markup(m)),
+            )
+            for warning in document["mcmc"]["warnings"]:
+                print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)
+        write_json(args.output, document, force=args.force)
     out = Console()
     _summary(out, result, args.output)
     for warning in result.warnings:
-        print(f"diffsim identify: warning: {warning}", file=sys.stderr)
+        print(f"diffsim identify: warning: {printable(warning)}", file=sys.stderr)
     # Last: the optimiser's status and the model's adequacy, never "converged" alone.
     out.print(f"{result.status} ({result.wall_time:.1f} s)", highlight=False, soft_wrap=True)
     return 0
@@ -284,8 +292,10 @@ def run(args: argparse.Namespace) -> int:
 def _summary(console, result, output) -> None:
     from rich.table import Table
 
+    from diffsim._cli._text import markup
+
     fit = result.chosen
-    table = Table(title=f"{result.joint} joint, {fit.friction} friction -> {output}")
+    table = Table(title=markup(f"{result.joint} joint, {fit.friction} friction -> {output}"))
     for column in ("parameter", "value", "std", "unit"):
         table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
     from diffsim._units import parameter_unit
@@ -304,7 +314,7 @@ def _summary(console, result, output) -> None:
         m, run = t["metrics"], t.get("free_run", {})
         diverged = "diverged_at" in run
         trials.add_row(
-            t["name"] + tag,
+            markup(t["name"]) + tag,
             f"{m['rmse']:.3g}",
             f"{m['fit_percent']:.4g}",
             f"{m['rmse'] / m['noise_std']:.3g}" if m["noise_std"] > 0 else "-",

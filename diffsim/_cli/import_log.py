@@ -48,23 +48,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import warnings
 
     from .._errors import InputError
-    from .._files import check_writable
+    from .._files import check_finite, check_writable, parse_json
     from .._importers import import_log
     from .._mcap import write_recording
+    from ._text import printable
 
     check_writable(args.output, force=args.force)  # before any work
     controller = None
     if args.controller is not None:
         try:
-            controller = json.loads(args.controller)
+            controller = parse_json(args.controller)
         except ValueError as e:
             raise InputError(f"--controller is not JSON: {e}") from None
         if not isinstance(controller, dict):
             raise InputError("--controller must be a JSON object, e.g. '{\"kp\": 1.0}'")
+        check_finite(controller, "--controller")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         recording = import_log(
@@ -79,10 +80,10 @@ def run(args: argparse.Namespace) -> int:
             gravity=None if args.gravity is None else args.gravity == "on",
         )
     for w in caught:  # one line each, without Python's file:line prefix
-        print(f"diffsim import: warning: {w.message}", file=sys.stderr)
+        print(f"diffsim import: warning: {printable(w.message)}", file=sys.stderr)
     if args.kind == "closed_loop" and controller is None:
         print(
-            f"diffsim import: warning: {args.src}: a closed_loop log without --controller: "
+            f"diffsim import: warning: {printable(args.src)}: a closed_loop log without --controller: "
             "identify would fit it as open-loop playback of its recorded torque (no feedback "
             "from the simulated position), and warns so; give the controller that made it, "
             'e.g. --controller \'{"type": "cascade", "kp": ..., "kv": ...}\'',
@@ -91,8 +92,10 @@ def run(args: argparse.Namespace) -> int:
     write_recording(args.output, recording, force=args.force)
     trial = recording.trials[0]
     print(
-        f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
-        f"{trial.time.size} samples over {trial.duration:.6g} s, "
-        + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        printable(
+            f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
+            f"{trial.time.size} samples over {trial.duration:.6g} s, "
+            + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        )
     )
     return 0

@@ -78,12 +78,15 @@ def _print(trials: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from ._text import markup
+
     console = Console(highlight=False)
     for t in trials:
         gaps = ", ".join(f"{g['length']:.4g} s at {g['time']:.6g} s" for g in t["gaps"][:5])
         more = f" (+{len(t['gaps']) - 5} more)" if len(t["gaps"]) > 5 else ""
         console.print(
-            f"[bold]{t['name']}[/bold]: {t['kind']}, {t['joint']}, {t['samples']} samples, "
+            f"[bold]{markup(t['name'])}[/bold]: {markup(t['kind'])}, {markup(t['joint'])}, "
+            f"{t['samples']} samples, "
             f"{t['duration']:.6g} s at {t['rate']:.6g} Hz, {len(t['gaps'])} gap(s)"
             + (f": {gaps}{more}" if t["gaps"] else "")
             + (f", jitter {100 * t['jitter']:.3g} % rms" if t["jitter"] > JITTER_TOLERANCE else ""),
@@ -93,11 +96,11 @@ def _print(trials: list[dict]) -> None:
         for column in ("channel", "unit", "min", "max"):
             table.add_column(column, justify="left" if column in ("channel", "unit") else "right")
         for role, c in t["channels"].items():
-            table.add_row(role, c["unit"], f"{c['min']:.6g}", f"{c['max']:.6g}")
+            table.add_row(markup(role), markup(c["unit"]), f"{c['min']:.6g}", f"{c['max']:.6g}")
         console.print(table)
         for key in ("source", "controller", "gravity", "time"):
             if key in t["metadata"]:
-                console.print(f"{key}: {json.dumps(t['metadata'][key])}", soft_wrap=True)
+                console.print(f"{key}: {markup(json.dumps(t['metadata'][key]))}", soft_wrap=True)
 
 
 def _clock(time):
@@ -108,14 +111,16 @@ def _clock(time):
 
 def _print_bag(path, topics: list[dict]) -> None:
     """One line a topic (long type and field lists would not fit a table's columns)."""
-    print(f"{path}: a ROS 2 bag, {len(topics)} topic(s)")
+    from ._text import printable
+
+    print(f"{printable(path)}: a ROS 2 bag, {len(topics)} topic(s)")
     for t in topics:
         rate = "" if t["rate"] is None else f", {t['rate']:.5g} Hz"
         clock = "header.stamp" if t.get("stamped") else "log time"
-        line = f"  {t['topic']}: {t['type']}, {t['messages']} messages{rate}, time from {clock}"
+        line = f"  {printable(t['topic'])}: {t['type']}, {t['messages']} messages{rate}, time from {clock}"
         if t.get("fields"):
             line += f"; fields: {', '.join(t['fields'])}"
         if t.get("joints"):
             line += f"; joints: {', '.join(t['joints'])}"
-        print(line)
+        print(printable(line))
     print("import with --channel ROLE=TOPIC.FIELD (a number) or ROLE=TOPIC.FIELD[JOINT or INDEX]")

@@ -70,6 +70,10 @@ def _check_options(args) -> None:
     for name in ("substeps", "strides"):
         if getattr(args, name) < 1:
             bad(name, getattr(args, name), "must be 1 or more")
+    from .._bounds import check_size
+
+    samples = (args.duration or 10.0) * (args.rate or 1000.0)  # a trial's default: 10 s or less
+    check_size(samples, args.substeps, what="--duration x --rate, --substeps")
 
 
 def _options(args) -> dict:
@@ -116,8 +120,11 @@ def run(args: argparse.Namespace) -> int:
     jax.config.update("jax_enable_x64", True)
     from .._files import check_writable
     from .._mcap import read_recording, write_recording
+    from ._rate import check_seed
+    from ._text import printable
 
     check_writable(args.output, force=args.force)
+    check_seed(args.seed)
     _check_options(args)
     if args.replay:
         from .._errors import InputError
@@ -134,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         recording = replay_recording(_model(args), recorded, substeps=args.substeps)
         for trial in recording.trials:
             print(
-                f"{trial.name}: relative position error {100 * trial.metadata['relative_error']:.4g} %"
+                f"{printable(trial.name)}: relative position error {100 * trial.metadata['relative_error']:.4g} %"
             )
     elif args.trial == ["walking"] or "walking" in args.trial:
         recording = _walking(args)
@@ -145,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
             _model(args), args.trial, seed=args.seed, substeps=args.substeps, options=_options(args)
         )
     write_recording(args.output, recording, force=args.force)
-    print(f"wrote {args.output}: {', '.join(t.name for t in recording.trials)}")
+    print(printable(f"wrote {args.output}: {', '.join(t.name for t in recording.trials)}"))
     return 0
 
 

@@ -15,7 +15,7 @@ Two layouts are read by `load_posterior`:
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,24 +23,27 @@ import numpy as np
 
 import diffsim
 
-from .._files import atomic_open
+from .._files import atomic_open, read_npz
 from .model import _NONNEGATIVE, _POSITIVE, PARAMETER_NAMES
 
 # The columns of the noise of each channel ("noise_std.position") that the MCMC samples
 # beside the joint parameters.
 NOISE_PREFIX = "noise_std."
 
+# Tuning simulates every sample each iteration: a posterior beyond this many is thinned by
+# its writer (identify keeps a few thousand), not given to the optimiser whole.
+MAX_SAMPLES = 100_000
 
-def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
-    """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample."""
+
+def load_posterior(
+    path: str | Path, parameters: Collection[str] | None = None
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(samples [n, p] float64, names); `InputError` naming the file, parameter and sample.
+
+    `parameters`: the model's parameter names; a column naming another (gravity samples for
+    a model without gravity) would be silently ignored by the plant, so it is refused."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: np.asarray(data[k]) for k in data.files}
-    except FileNotFoundError:
-        raise diffsim.InputError("no such file", path=path) from None
-    except (OSError, ValueError) as e:
-        raise diffsim.InputError(f"not a readable .npz file ({e})", path=path) from None
+    arrays = read_npz(path, ".npz file")
     if "samples" in arrays:
         samples = arrays["samples"]
         names = tuple(str(n) for n in np.atleast_1d(arrays.get("names", np.array([]))))
@@ -68,6 +71,21 @@ def load_posterior(path: str | Path) -> tuple[np.ndarray, tuple[str, ...]]:
     samples, names = samples[:, keep], tuple(names[j] for j in keep)
     if not names:
         raise diffsim.InputError("holds no joint parameters to be robust over", path=path)
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise diffsim.InputError(f"parameter {twice[0]!r} names more than one column", path=path)
+    if parameters is not None and (extra := [n for n in names if n not in parameters]):
+        raise diffsim.InputError(
+            f"parameter {extra[0]!r} is not a parameter of the model "
+            f"({', '.join(parameters)}): its samples would be ignored",
+            path=path,
+        )
+    if samples.shape[0] > MAX_SAMPLES:
+        raise diffsim.InputError(
+            f"holds {samples.shape[0]} samples; tuning takes at most {MAX_SAMPLES} "
+            "(thin the chain: every k-th sample)",
+            path=path,
+        )
     return _checked(samples, names, path), names
 
 
@@ -126,14 +144,41 @@ def write_samples(path: str | os.PathLike, posterior, *, force: bool = False) ->
 def read_samples(model_path, document: Mapping[str, Any]) -> dict[str, np.ndarray] | None:
     """Every array of the posterior `.npz` named in MODEL.json's "mcmc" key, beside it; None if
     the model names none or the file is absent."""
-    name = document.get("mcmc", {}).get("samples_file")
+    name = (document.get("mcmc") or {}).get("samples_file")  # checked: a bare file name
     if not name:
         return None
     path = Path(model_path).with_name(name)
     if not path.exists():
         return None
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
-    except (OSError, ValueError) as e:
-        raise diffsim.InputError(f"not a readable samples file ({e})", path=path) from None
+    arrays = read_npz(path, ".npz file")
+    return _checked_samples(arrays, path)
+
+
+# The arrays the report draws, with their dimensions (n samples, p names, steps, walkers).
+_REPORTED = {"samples": 2, "names": 1, "trace": 3, "trace_steps": 1}
+
+
+def _checked_samples(arrays: dict, path: Path) -> dict:
+    """The posterior's arrays if those the report draws are there, of consistent shapes and
+    finite; `InputError` naming the file and the array otherwise."""
+    for key, ndim in _REPORTED.items():
+        if key not in arrays or arrays[key].ndim != ndim:
+            raise diffsim.InputError(f"{key!r} is missing or not {ndim}-D", path=path)
+    samples, names, trace = arrays["samples"], arrays["names"], arrays["trace"]
+    if arrays["names"].dtype.kind != "U" or samples.dtype.kind not in "fiu":
+        raise diffsim.InputError("'names' must be strings and 'samples' numbers", path=path)
+    if samples.shape[1] != names.size or trace.shape[2] != names.size or samples.shape[0] < 1:
+        raise diffsim.InputError(
+            f"'samples' {samples.shape} and 'trace' {trace.shape} do not match the "
+            f"{names.size} names",
+            path=path,
+        )
+    if trace.shape[0] != arrays["trace_steps"].size:
+        raise diffsim.InputError("'trace' and 'trace_steps' differ in length", path=path)
+    for key in ("samples", "trace"):
+        bad = np.flatnonzero(
+            ~np.isfinite(np.asarray(arrays[key], dtype=np.float64)).all(-1).reshape(-1)
+        )
+        if bad.size:
+            raise diffsim.InputError(f"{key!r}, row {bad[0]}: not finite", path=path)
+    return arrays

@@ -75,8 +75,13 @@ def default_cutoff(sample_period: float) -> float:
 def _decimate(x: np.ndarray, factor: int) -> np.ndarray:
     if factor == 1:
         return x
-    # Chebyshev I of order 8 at 0.8 f_nyq / factor, forwards and backwards, as MATLAB's decimate.
-    return scipy.signal.decimate(x, factor, ftype="iir", zero_phase=True, axis=0)
+    # Chebyshev I of order 8 at 0.8 f_nyq / factor, forwards and backwards, as MATLAB's decimate
+    # (scipy's `decimate`, written out so that a trial shorter than its 27-sample edge padding,
+    # 50 to 127 samples at high factors, pads by what it has instead of raising).
+    sos = scipy.signal.cheby1(8, 0.05, 0.8 / factor, output="sos")
+    zeros = min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    padlen = min(3 * (2 * len(sos) + 1 - zeros), x.shape[0] - 1)  # sosfiltfilt's own, or less
+    return scipy.signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)[::factor]
 
 
 def _friction_columns(model: str, dq: np.ndarray, stribeck_velocity) -> dict:
@@ -94,7 +99,8 @@ def _trial_rows(trial: TrialData, model: str, grid, cutoff, names, fixed, min_sp
     """Decimated rows of one trial for every Stribeck velocity of `grid`: X [rows, grid,
     names] and y [rows, grid]. The filtering and decimation run once for the whole grid."""
     q, dq, ddq = filtered_states(trial.position, trial.sample_period, cutoff)
-    keep = slice(_BORDER, len(q) - _BORDER)
+    border = min(_BORDER, len(q) // 4)  # a short trial (50 samples) keeps half of itself
+    keep = slice(border, len(q) - border)
     q, dq, ddq = q[keep], dq[keep], ddq[keep]
     g = len(grid)
     columns = {"inertia": ddq, "damping": dq, "offset": np.ones_like(q)}

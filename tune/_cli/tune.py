@@ -93,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
     if args.resume and not checkpoint.exists():
         raise InputError("--resume: no checkpoint to continue", path=checkpoint)
+    if not args.resume and not args.force and checkpoint.exists():
+        raise InputError(
+            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
+            "to start anew (replacing it)",
+            path=checkpoint,
+        )
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -101,14 +107,23 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--{name.replace('_', '-')} {value} must be > 0")
 
     import tune
+    from diffsim._bounds import check_size
     from diffsim.documents.posterior import load_posterior
 
+    if not args.reference:
+        check_size(args.duration * rate, args.substeps, what="--duration x --rate, --substeps")
     joint = model.joint
     structure, baseline = _structure(args, model)
     task = _task(args, joint, rate)
     samples = names = None
     if args.posterior:
-        samples, names = load_posterior(args.posterior)
+        samples, names = load_posterior(args.posterior, model.document.get("parameters", {}))
+        check_size(
+            task.inputs.reference.shape[-1],
+            args.substeps,
+            len(samples),
+            what="--duration x --rate, --substeps, samples of --posterior",
+        )
     margin = 0.1 * float(joint.total_damping) if args.margin is None else args.margin
     result = tune.tune(
         joint,
@@ -209,6 +224,7 @@ def _reference(path, trial_name, rate):
     """The reference (else position) channel of a recorded trial, resampled to `rate`."""
     import numpy as np
 
+    from diffsim._bounds import check_size
     from diffsim._errors import InputError
     from diffsim._mcap import read_recording
     from diffsim._simulate import trial_inputs
@@ -231,6 +247,7 @@ def _reference(path, trial_name, rate):
             f"trial {trial.name!r}, channel {role!r}, sample {k}: {values[k]}", path=path
         )
     time = np.asarray(trial.time, dtype=float)
+    check_size((time[-1] - time[0]) * rate, what=f"{path}: trial {trial.name!r} at {rate:g} Hz")
     grid = time[0] + np.arange(int(np.floor((time[-1] - time[0]) * rate)) + 1) / rate
     if grid.size < 2:
         raise InputError(f"trial {trial.name!r} is too short to track", path=path)
@@ -240,7 +257,9 @@ def _reference(path, trial_name, rate):
 
 def _print(result, output) -> None:
     unit = {n: result.gains[n] for n in result.gains}
-    print(f"tuned {result.structure} gains for task {result.task} -> {output}")
+    from diffsim._cli._text import printable
+
+    print(printable(f"tuned {result.structure} gains for task {result.task} -> {output}"))
     for name, value in unit.items():
         print(f"  {name:22s} {value:12.6g}   (baseline {result.baseline[name]:.6g})")
     p, q = result.performance, result.baseline_performance
@@ -303,7 +322,9 @@ def _walking(args: argparse.Namespace) -> int:
 
 
 def _print_walking(result, output) -> None:
-    print(f"tuned walking gains at {result.speed:g} m/s -> {output}")
+    from diffsim._cli._text import printable
+
+    print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
     for label, p in (
         ("table IV/V", result.table_performance),
         ("passive start", result.start_performance),
