@@ -36,7 +36,6 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jaxopt
 import numpy as np
 from jax.sharding import Mesh
 from jaxtyping import Array, Float
@@ -47,6 +46,7 @@ from diffsim._files import jsonable
 
 from . import _objectives as O
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from ._jaxopt import jaxopt
 from ._passivity import passivity_margin
 from ._stability import margins as stability_margins
 from ._stability import spectral_radius

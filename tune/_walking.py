@@ -46,13 +46,13 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import jaxopt
 import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import leg
 from diffsim._files import jsonable
 
+from ._jaxopt import jaxopt
 from ._optimise import HUMAN_STIFFNESS, project_halfspace_box
 from ._passivity import passivity_margin
 from ._stability import margins as stability_margins

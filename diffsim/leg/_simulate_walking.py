@@ -41,9 +41,7 @@ over long trials, and finite differences or sampling where a step crosses events
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import sys
 
 import equinox as eqx
 import jax
@@ -51,14 +49,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-# MJX prints "Failed to import warp" on stdout when the optional Warp backend is absent; stdout
-# is where commands write tables and data, so the notice goes to stderr.
-with contextlib.redirect_stdout(sys.stderr):
-    from mujoco import mjx
-
 from .. import friction
 from .._joint import Drive, Joint
 from . import _model
+from ._mjx import mjx
 from ._model import ANKLE, HIP, KNEE, PELVIS_X, PELVIS_Z
 from ._reference_gait import ReferenceGait
 from ._walking_controller import (
