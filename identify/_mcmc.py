@@ -40,6 +40,7 @@ from jax.sharding import Mesh
 from diffsim import InputError
 from diffsim._batch import batch_mesh, gather, shard_batch
 from diffsim._files import atomic_open
+from diffsim._interrupt import deferred_interrupt
 
 from ._log_posterior import LogPosterior, batch_function
 
@@ -250,7 +251,7 @@ def run_chain(
     resume: bool = False,
     checkpoint_every: int = 100,
     max_steps: int = 100_000,
-    progress: bool = False,
+    progress: Callable[[ChainProgress], None] | None = None,
     moves: str = "de",
     say: Callable[[str], None] = print,
 ) -> Chain:
@@ -263,7 +264,8 @@ def run_chain(
         names: a name per coordinate (for diagnostics and the checkpoint's fingerprint).
         seed: seeds emcee's random state (a resumed chain keeps its own).
         checkpoint: the `.npz` file to save to (and resume from).
-        progress: show a rich progress bar with the acceptance fraction and tau.
+        progress: called after every step with a `ChainProgress` (steps, target, acceptance,
+            tau) for a display; None: a line per checkpoint through `say` instead.
         moves: "de" (differential evolution mixture) or "stretch" (emcee's default).
         say: where messages go.
     """
@@ -294,7 +296,7 @@ def run_chain(
     target = max_steps if auto else int(steps)
     converged = False
     old_tau = None
-    with _Progress(progress, None if auto else target, done) as bar:
+    with _Progress(progress, None if auto else target) as bar, deferred_interrupt() as ctrl_c:
         try:
             while sampler.iteration < target:
                 block = min(_AUTO_BLOCK if auto else target, target - sampler.iteration)
@@ -303,8 +305,9 @@ def run_chain(
                     bar.update(it, sampler)
                     if path is not None and it % checkpoint_every == 0:
                         write_checkpoint(path, sampler.backend, names, seed)
-                        if not progress:  # the bar shows it; a log says what a kill keeps
+                        if progress is None:  # a display shows it; a log says what a kill keeps
                             say(f"checkpoint: {it} steps -> {path}")
+                    ctrl_c.check()  # between steps: not inside emcee's call of log_prob
                 if auto:
                     tau = autocorrelation_time(sampler.get_chain())
                     settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
@@ -319,10 +322,8 @@ def run_chain(
         except KeyboardInterrupt:
             if path is not None and sampler.iteration:
                 write_checkpoint(path, sampler.backend, names, seed)
-                say(
-                    f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with --resume"
-                )
+                # The message is the one line a command prints for the interruption.
+                raise KeyboardInterrupt(f"{sampler.iteration} steps saved to {path}") from None
             raise
     if path is not None:
         write_checkpoint(path, sampler.backend, names, seed)
@@ -355,56 +356,41 @@ def _moves(name: str):
     raise ValueError(f"moves {name!r} is not 'de' or 'stretch'")
 
 
-class _Progress:
-    """A rich progress bar with the running acceptance fraction and tau (or nothing)."""
+@dataclasses.dataclass(frozen=True)
+class ChainProgress:
+    """Where a running chain stands, after a step (for a progress display)."""
 
-    def __init__(self, enabled: bool, total: int | None, done: int):
-        self.enabled = enabled
-        self.total, self.done = total, done
-        self._last_tau = math.nan
-        self._tau_at = 0
+    step: int  # steps in the chain, a resumed part included
+    target: int | None  # the steps asked for; for "auto", 50 tau once tau is estimated (it
+    # may lie behind `step`: "auto" also waits for tau to settle)
+    auto: bool  # the target is learnt (steps="auto"): it moves as tau does
+    acceptance: float  # mean acceptance fraction so far
+    tau: float  # the largest integrated autocorrelation time so far [steps]; nan at first
+
+
+class _Progress:
+    """Calls `callback` with a `ChainProgress` after each step; tau is re-estimated every
+    max(50, steps / 10) steps (it costs a pass over the chain)."""
+
+    def __init__(self, callback: Callable[[ChainProgress], None] | None, total: int | None):
+        self.callback, self.total = callback, total
+        self._tau, self._tau_at = math.nan, 0
 
     def __enter__(self):
-        if not self.enabled:
-            return self
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self._bar = Progress(
-            TextColumn("mcmc"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("acceptance {task.fields[acceptance]}  tau {task.fields[tau]}"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-        )
-        self._bar.__enter__()
-        self._task = self._bar.add_task(
-            "mcmc", total=self.total, completed=self.done, acceptance="-", tau="-"
-        )
         return self
 
     def update(self, iteration: int, sampler: emcee.EnsembleSampler) -> None:
-        if not self.enabled:
+        if self.callback is None:
             return
-        acceptance = float(np.mean(sampler.backend.accepted)) / max(iteration, 1)
         if iteration - self._tau_at >= max(50, iteration // 10):
             self._tau_at = iteration
-            self._last_tau = float(np.nanmax(autocorrelation_time(sampler.get_chain())))
-        tau = (
-            "-"
-            if math.isnan(self._last_tau)
-            else f"{self._last_tau:.1f} (x50 = {50 * self._last_tau:.0f})"
-        )
-        self._bar.update(self._task, completed=iteration, acceptance=f"{acceptance:.2f}", tau=tau)
+            tau = autocorrelation_time(sampler.get_chain())
+            self._tau = float(np.nanmax(tau)) if np.isfinite(tau).any() else math.nan
+        target = self.total
+        if target is None and math.isfinite(self._tau):
+            target = int(math.ceil(MIN_TAUS * self._tau))  # may lie behind: tau not yet settled
+        acceptance = float(np.mean(sampler.backend.accepted)) / max(iteration, 1)
+        self.callback(ChainProgress(iteration, target, self.total is None, acceptance, self._tau))
 
     def __exit__(self, *exc):
-        if self.enabled:
-            self._bar.__exit__(*exc)
         return False

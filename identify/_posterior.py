@@ -152,7 +152,7 @@ def sample_problem(
     seed: int = 0,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
-    progress: bool = False,
+    progress: Callable[[_mcmc.ChainProgress], None] | None = None,
     predictive_draws: int = 200,
     covariances: tuple[np.ndarray, np.ndarray] | None = None,
     nuisance: str = "auto",
@@ -170,7 +170,7 @@ def sample_problem(
         seed: for the walkers' start and emcee's moves.
         checkpoint: `.npz` saved every 100 steps, on Ctrl-C and at the end.
         resume: continue the chain in `checkpoint`.
-        progress: a rich progress bar.
+        progress: called after every step (`identify._mcmc.ChainProgress`), for a display.
         predictive_draws: posterior draws simulated for the predictive bands.
         covariances: the least-squares fit's (Gauss-Newton, robust) covariances of the free
             physical parameters [free, free]: the likelihood's curvature is adjusted to the
@@ -484,7 +484,7 @@ def sample_for_model(
     document: dict[str, Any],
     request: McmcRequest,
     *,
-    progress: bool = False,
+    progress: Callable[[_mcmc.ChainProgress], None] | None = None,
     say: Callable[[str], None] = print,
 ) -> tuple[dict[str, Any], Posterior]:
     """Sample the chosen model's posterior, write the samples `.npz` beside MODEL.json, and

@@ -14,19 +14,14 @@ os.environ.setdefault("DIFFSIM_COMPILATION_CACHE", "0")
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "real"
+SOURCE = ROOT / "recordings" / "source"  # the shipped copies of two of them (NOTICE.md)
 
 
 @pytest.fixture
 def emps_mat() -> Path:
-    path = SHARED / "emps" / "DATA_EMPS.mat"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
+    return SOURCE / "DATA_EMPS.mat"
 
 
 @pytest.fixture
 def pendulum_txt() -> Path:
-    path = SHARED / "rotary_pendulum" / "free_swing_01.txt"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
-    return path
+    return SOURCE / "free_swing_01.txt"

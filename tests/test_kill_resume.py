@@ -216,7 +216,8 @@ def test_identify_mcmc_survives_random_kills(inputs, tmp_path):
     work, whole = tmp_path / "killed", tmp_path / "whole"
     work.mkdir(), whole.mkdir()
     command = _cli(inputs["recording"], "--friction", "viscous", "-o", "m.json", "--mcmc")
-    command = [command[0], command[1], "identify", *command[2:], "--steps", "2000", "--seed", "3"]
+    command = [command[0], command[1], "identify", *command[2:], "--steps", "2000", "--seed", "3",
+               "--keep-checkpoint"]  # fmt: skip
     ckpt = work / "m.mcmc-checkpoint.npz"
 
     def steps():

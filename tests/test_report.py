@@ -299,7 +299,7 @@ def test_end_to_end_identify_mcmc_resume_report(tmp_path, capsys):
     )
     path = tmp_path / "model.json"
     base = ["identify", str(rec), "--friction", "viscous", "-o", str(path), "--mcmc", "--seed", "3"]
-    assert main(base + ["--steps", "150"]) == 0
+    assert main(base + ["--steps", "150", "--keep-checkpoint"]) == 0
     checkpoint = tmp_path / "model.mcmc-checkpoint.npz"
     with np.load(checkpoint) as f:
         assert f["chain"].shape[0] == 150

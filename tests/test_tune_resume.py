@@ -85,7 +85,8 @@ def test_cli_checkpoints_and_resumes(tmp_path, capsys):
     assert "checkpoint: iteration 4 of 9" in printed and "checkpoint: iteration 8 of 9" in printed
     # The checkpoint of a run stopped at 5 iterations, continued to 9.
     part = tmp_path / "PART.json"
-    assert main([*args, "-o", str(part), "--maxiter", "5", "--checkpoint-every", "4"]) == 0
+    assert not checkpoint_path(out).exists()  # a finished run removes it, unless kept
+    assert main([*args, "-o", str(part), "--maxiter", "5", "--checkpoint-every", "4", "--keep-checkpoint"]) == 0  # fmt: skip
     assert checkpoint_path(part).exists()
     part.unlink()
     assert (

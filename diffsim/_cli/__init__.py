@@ -52,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         print(f"diffsim {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"diffsim {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:  # one line: what was saved, if anything (its message)
+        saved = f": {e}" if e.args else ""
+        print(f"diffsim {args.command}: interrupted{saved}", file=sys.stderr)
         return 130
 
 

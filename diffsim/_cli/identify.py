@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--joint",
         choices=("knee", "ankle"),
         default="knee",
-        help="the leg joint a walking recording's swings identify (default knee)",
+        help="the leg joint a walking recording's swings identify (default knee); in "
+        "`import`, --joint is the joint's type (rotary, prismatic) instead",
     )
     parser.add_argument(
         "--bootstrap",
@@ -96,6 +97,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mcmc.add_argument(
         "--resume", action="store_true", help="continue the chain of MODEL.mcmc-checkpoint.npz"
     )
+    mcmc.add_argument(
+        "--keep-checkpoint",
+        action="store_true",
+        help="keep MODEL.mcmc-checkpoint.npz after a finished run (to --resume it to more "
+        "--steps); by default it is removed once MODEL.json is written",
+    )
 
 
 def _trials(paths, names, joint):
@@ -107,6 +114,8 @@ def _trials(paths, names, joint):
     from .._errors import InputError
     from .._mcap import read_recording
 
+    for path in paths:
+        _check_not_a_log(path)
     recorded = [(path, t) for path in paths for t in read_recording(path).trials]
     if names:
         known = {t.name for _, t in recorded}
@@ -121,6 +130,22 @@ def _trials(paths, names, joint):
             trial_data(one, source=str(path))
             trials.append(one)
     return trials
+
+
+# Logs `diffsim import` reads; identify reads only the recordings it writes.
+_LOG_SUFFIXES = (".csv", ".tsv", ".txt", ".mat")
+
+
+def _check_not_a_log(path) -> None:
+    from .._errors import InputError
+
+    suffix = Path(path).suffix.lower()
+    if suffix in _LOG_SUFFIXES:
+        raise InputError(
+            f"a {suffix} log, not a recording (.mcap): convert it first, e.g. "
+            f"`diffsim import {path} -o {Path(path).stem}.mcap --kind KIND --channel ROLE=COLUMN`",
+            path=path,
+        )
 
 
 def compilation_cache(disabled: bool = False) -> Path | None:
@@ -239,13 +264,26 @@ def run(args: argparse.Namespace) -> int:
     if request is not None:
         from identify._posterior import sample_for_model
 
-        document, posterior = sample_for_model(
-            result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
-        )
+        from ._progress import chain_bar
+
+        try:
+            with chain_bar(console, console.is_terminal) as progress:
+                document, posterior = sample_for_model(
+                    result, document, request, progress=progress, say=_log
+                )
+        except KeyboardInterrupt as e:
+            if e.args:  # the chain was saved: say how to go on, in the one line main prints
+                raise KeyboardInterrupt(f"{e}; the same command with --resume continues") from None
+            raise
         for warning in document["mcmc"]["warnings"]:
             print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
     write_json(args.output, document, force=args.force)
+    if request is not None and not args.keep_checkpoint:
+        # Only now: MODEL.json and the samples are written, so the chain is not lost.
+        request.checkpoint.unlink(missing_ok=True)
     _summary(Console(), result, args.output)
+    if request is not None:
+        _posterior_summary(Console(), document)
     for warning in result.warnings:
         print(f"diffsim identify: warning: {warning}", file=sys.stderr)
     return 0
@@ -290,4 +328,47 @@ def _summary(console, result, output) -> None:
     console.print(
         f"{optimiser['status']} after {optimiser['iterations']} iterations, "
         f"{result.wall_time:.1f} s"
+    )
+
+
+def _log(message: str) -> None:
+    """A line on stderr, unwrapped (rich wraps at 80 columns off a terminal)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def _posterior_summary(console, document) -> None:
+    """The posterior beside the least-squares table: the same parameters, mean, std and the
+    90 % interval, with each one's autocorrelation time and effective sample size."""
+    from rich.table import Table
+
+    from .._units import parameter_unit
+
+    mcmc = document["mcmc"]
+    table = Table(
+        title=f"posterior (MCMC: {mcmc['walkers']} walkers x {mcmc['steps']} steps, "
+        f"{mcmc['samples']} samples after burn-in {mcmc['burn_in']}, thinning {mcmc['thin']})"
+    )
+    for column in ("parameter", "mean", "std", "5 %", "95 %", "tau [steps]", "ESS", "unit"):
+        table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
+    tau, ess = mcmc["autocorrelation_time"], mcmc["effective_sample_size"]
+    for name, entry in document["parameters"].items():
+        p = entry.get("posterior")
+        if p is None:
+            continue
+        table.add_row(
+            name,
+            f"{p['mean']:.6g}",
+            f"{p['std']:.3g}",
+            f"{p['q05']:.6g}",
+            f"{p['q95']:.6g}",
+            f"{tau[name]:.1f}" if name in tau else "",
+            f"{ess[name]:.0f}" if name in ess else "",
+            parameter_unit(name, document["joint"]),
+        )
+    console.print(table)
+    console.print(
+        f"acceptance {mcmc['acceptance_fraction']:.2f}; the chain spans "
+        f"{mcmc['steps_per_autocorrelation_time']:.0f} autocorrelation times (of the slowest "
+        f"coordinate; 50 are needed for reliable estimates); "
+        + ("converged" if mcmc["converged"] else "NOT converged: see the warnings")
     )

@@ -9,12 +9,24 @@ HELP = "import a CSV, TXT or MAT log into a recording (.mcap)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .._recording import JOINTS, KINDS  # one list of each, the recordings' own
+
     parser.add_argument("src", metavar="SRC", help="the log: .csv, .txt (any delimiter) or .mat")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
     parser.add_argument(
-        "--kind", required=True, help="trial kind: chirp, free_swing, step, closed_loop, ..."
+        "--kind",
+        required=True,
+        choices=KINDS,
+        metavar="KIND",
+        help="trial kind: " + ", ".join(KINDS),
     )
-    parser.add_argument("--joint", default="rotary", help="rotary (rad, N m) or prismatic (m, N)")
+    parser.add_argument(
+        "--joint",
+        default="rotary",
+        choices=JOINTS,
+        help="the joint's type: rotary (rad, N m) or prismatic (m, N) (default rotary); "
+        "in `identify`, --joint names a leg joint (knee, ankle) instead",
+    )
     parser.add_argument("--rate", type=float, metavar="HZ", help="sample rate, if no time column")
     parser.add_argument(
         "--skip-rows", type=int, default=0, metavar="N", help="lines to drop before any header"

@@ -35,7 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--torque-limit", type=float, help="largest |command| [N m]")
     parser.add_argument("--velocity-limit", type=float, help="largest |velocity| [rad/s]")
     parser.add_argument(
-        "--human-stiffness", type=floats, default=[100.0, 1000.0, 10000.0], metavar="K1,K2,..."
+        "--human-stiffness",
+        type=floats,
+        default=[100.0, 1000.0, 10000.0],
+        metavar="K1,K2,...",
+        help="stiffnesses [N m/rad] of the person (or environment) coupled to the joint: the "
+        "tuned gains must keep the coupled loop stable against each (default 100,1000,10000)",
     )
     parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
     walking = parser.add_argument_group("--task walking (the knee-ankle leg; MODEL.json: the knee)")
@@ -56,6 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--resume", action="store_true", help="continue from GAINS.tune-checkpoint.npz"
+    )
+    parser.add_argument(
+        "--keep-checkpoint",
+        action="store_true",
+        help="keep GAINS.tune-checkpoint.npz after a finished run (to --resume it to a larger "
+        "--maxiter); by default it is removed once GAINS.json is written",
     )
 
 
@@ -138,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
         },
     )
     write_json(args.output, document, force=args.force)
+    if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
+        checkpoint.unlink(missing_ok=True)
     _print(result, args.output)
     return 0
 
@@ -277,9 +290,35 @@ def _walking(args: argparse.Namespace) -> int:
         raise InputError(f"--settle {args.settle} must be a finite number >= 0")
     if getattr(args, "resume", False) or args.posterior:
         raise InputError("--resume and --posterior are not supported with --task walking")
+    from rich.console import Console
+
     from tune._walking import leg_joints, tune_walking, walking_gains_document
 
-    result = tune_walking(
+    from ._progress import tune_bar
+
+    console = Console(stderr=True)
+    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
+        result = _tune_walking(args, model, rate, tune_walking, leg_joints, bar)
+    if not math.isfinite(result.performance["objective"]):
+        from .._errors import SimulationError
+
+        raise SimulationError("walking diverged for every gain tried; nothing written")
+    document = walking_gains_document(result, extra={"model": str(args.model)})
+    write_json(args.output, document, force=args.force)
+    _print_walking(result, args.output)
+    return 0
+
+
+def _tune_walking(args, model, rate, tune_walking, leg_joints, bar):
+    import math
+
+    def progress(k, v):
+        if bar is None:
+            print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg")
+        else:
+            bar(k, f"rms error {math.degrees(v):.4f} deg")
+
+    return tune_walking(
         leg_joints(model, args.model),
         speed=args.speed,
         subject=args.subject,
@@ -290,16 +329,8 @@ def _walking(args: argparse.Namespace) -> int:
         human_stiffness=args.human_stiffness,
         human_damping=args.human_damping,
         maxiter=args.maxiter,
-        progress=lambda k, v: print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg"),
+        progress=progress,
     )
-    if not math.isfinite(result.performance["objective"]):
-        from .._errors import SimulationError
-
-        raise SimulationError("walking diverged for every gain tried; nothing written")
-    document = walking_gains_document(result, extra={"model": str(args.model)})
-    write_json(args.output, document, force=args.force)
-    _print_walking(result, args.output)
-    return 0
 
 
 def _print_walking(result, output) -> None:
