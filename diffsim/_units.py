@@ -6,6 +6,7 @@ m, m/s, N for a prismatic one.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 # unit -> (SI unit, factor to multiply by)
@@ -68,8 +69,51 @@ def role_unit(role: str, joint: str) -> str:
     return rotary if joint == "rotary" else prismatic
 
 
-def parameter_unit(name: str, joint: str) -> str:
-    """The SI unit of a joint parameter (DESIGN.md names)."""
+# Parameters that scale with the torque: a fit that cannot tell the torque scale (free swings
+# only: no trial applies a torque) fixes the inertia to 1 and gives these as ratios to it.
+_TORQUE_SCALED = frozenset(
+    {"damping", "coulomb", "static", "bristle_stiffness", "bristle_damping", "offset", "gravity"}
+)
+
+
+def parameter_unit(name: str, joint: str, per_unit_inertia: bool = False) -> str:
+    """The SI unit of a joint parameter (DESIGN.md names).
+
+    per_unit_inertia: the fit's values are ratios to an inertia fixed at 1 (the torque scale
+    unknown): the torque-scaled parameters are then per unit inertia, e.g. damping in
+    N m s/rad / (kg m^2), and the inertia itself is the unit, "1 (fixed)".
+    """
+    if per_unit_inertia and name == "inertia":
+        return "1 (fixed: the unit)"
+    unit = _parameter_unit(name, joint)
+    if per_unit_inertia and name in _TORQUE_SCALED:
+        return f"{unit} / ({_parameter_unit('inertia', joint)})"
+    return unit
+
+
+@dataclasses.dataclass(frozen=True)
+class ImpedanceUnits:
+    """SI units of a joint's impedance terms: gains, inertia, damping, stiffness, torque."""
+
+    angle: str
+    torque: str
+    inertia: str
+    stiffness: str  # K_p, K_h
+    damping: str  # b, K_d, B_h, passivity margins
+
+
+def impedance_units(joint: str) -> ImpedanceUnits:
+    """The units of gains and their limits on a rotary (N m/rad) or prismatic (N/m) joint."""
+    return ImpedanceUnits(
+        angle=_parameter_unit("gravity_angle", joint),
+        torque=_parameter_unit("offset", joint),
+        inertia=_parameter_unit("inertia", joint),
+        stiffness=_parameter_unit("stop_stiffness", joint),
+        damping=_parameter_unit("damping", joint),
+    )
+
+
+def _parameter_unit(name: str, joint: str) -> str:
     angle, torque = ("rad", "N m") if joint == "rotary" else ("m", "N")
     return {
         "inertia": "kg m^2" if joint == "rotary" else "kg",

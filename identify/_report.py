@@ -317,30 +317,106 @@ def model_report(
     return render(title or "diffsim model report", sections, subtitle=intro)
 
 
-def gains_section(gains: Mapping[str, Any], regions: Callable[[], Any] | None = None) -> Section:
-    """The gains of a GAINS.json: a table, the margins, and the region figure if given."""
+# What the baseline is, by where tune took it from ("baseline_source" in GAINS.json).
+_BASELINE = {
+    "model": "baseline: the gains of the controller in MODEL.json, which tuning started from",
+    "default": "baseline: tune's default start, which tuning started from (track: K_p at half "
+    "the passive limit 2b/T, no damping or feed-forward; impedance: the target stiffness "
+    "and damping set directly as gains)",
+}
+# Performance terms that repeat another one when nothing is penalised (tune._objectives).
+_SAME_AS = {"cost": ("rmse", "impedance_error"), "objective": ("cost",)}
+
+
+def _performance_unit(name: str, u) -> str:
+    return {
+        "rmse": u.angle,
+        "max_error": u.angle,
+        "cost": "",
+        "objective": "",
+        "peak_torque": u.torque,
+        "peak_velocity": f"{u.angle}/s",
+        "impedance_error": "1 (relative)",
+        "penalty": "excess over the limits (0: within)",
+    }.get(name, "")
+
+
+def _performance_rows(tuned: Mapping, baseline: Mapping, u) -> list[list[str]]:
+    rows = []
+    for name, value in tuned.items():
+        if not isinstance(value, int | float):
+            continue
+        twins = [t for t in _SAME_AS.get(name, ()) if t in tuned]
+        if any(tuned[t] == value and baseline.get(t) == baseline.get(name) for t in twins):
+            continue  # equal to the row it repeats (no penalty): shown once
+        rows.append(
+            [name.replace("_", " "), _g(value), _g(baseline.get(name)), _performance_unit(name, u)]
+        )
+    return rows
+
+
+def _constraint_rows(constraints: Mapping) -> list[list[str]]:
+    rows = []
+    for name, c in constraints.items():
+        if not isinstance(c, Mapping):
+            rows.append([name.replace("_", " "), str(c), "", "", ""])
+            continue
+        details = []
+        if c.get("required_margin") is not None:
+            details.append(f"required {_g(c['required_margin'])}")
+        if c.get("gain_margin_db") is not None:
+            details.append(f"gain margin {_g(c['gain_margin_db'], 3)} dB")
+        if c.get("phase_margin_deg") is not None:
+            details.append(f"phase margin {_g(c['phase_margin_deg'], 3)} deg")
+        ok = c.get("ok")
+        rows.append(
+            [
+                name.replace("_", " "),
+                _g(c.get("margin")),
+                c.get("unit", ""),
+                "-" if ok is None else ("yes" if ok else "NO"),
+                ", ".join(details),
+            ]
+        )
+    return rows
+
+
+def gains_section(
+    gains: Mapping[str, Any], regions: Callable[[], Any] | None = None, joint: str = "rotary"
+) -> Section:
+    """The gains of a GAINS.json: tuned beside the baseline, the constraints and the task's
+    performance as tables with units, and the region figure if given."""
+    from diffsim._units import impedance_units
+
+    u = impedance_units(joint)
+    baseline = gains.get("baseline", {})
     rows = [
-        [
-            n,
-            _g(g.get("value")),
-            g.get("unit", ""),
-            _g(gains.get("baseline", {}).get(n, {}).get("value")),
-        ]
+        [n, _g(g.get("value")), _g(baseline.get(n, {}).get("value")), g.get("unit", "")]
         for n, g in gains.get("gains", {}).items()
     ]
-    blocks: list = [Table(["gain", "tuned", "unit", "baseline"], rows, caption="gains")]
-    for key in ("constraints", "performance", "baseline_performance"):
-        value = gains.get(key)
-        if isinstance(value, Mapping) and value:
-            blocks.append(
-                Table(
-                    [key.replace("_", " "), "value"],
-                    [
-                        [k, _g(v) if isinstance(v, int | float) else str(v)]
-                        for k, v in value.items()
-                    ],
-                )
+    source = _BASELINE.get(gains.get("baseline_source"), "baseline: the gains tuning started from")
+    blocks: list = [Table(["gain", "tuned", "baseline", "unit"], rows, caption=source)]
+    constraints = gains.get("constraints")
+    if isinstance(constraints, Mapping) and constraints:
+        blocks.append(
+            Table(
+                ["constraint", "margin", "unit", "holds", "detail"],
+                _constraint_rows(constraints),
+                caption="constraints on the tuned gains: a margin >= 0 holds (passivity: "
+                "b - K_p (T/2 + T_d) - |K_d|; stability: 1 - |z|max of the loop coupled to "
+                "each human stiffness K_h; bounds: distance to the gain's box)",
             )
+        )
+    performance = gains.get("performance")
+    if isinstance(performance, Mapping) and performance:
+        blocks.append(
+            Table(
+                ["performance", "tuned", "baseline", "unit"],
+                _performance_rows(performance, gains.get("baseline_performance") or {}, u),
+                caption="the task simulated with each set of gains (objective = cost + "
+                "penalty; rows equal to another are shown once)",
+            )
+        )
     if regions is not None:
         blocks.append(_image(regions(), "passive and stable gain regions, the gains marked"))
     return Section("Gains", blocks)

@@ -42,9 +42,7 @@ def test_sigint_inside_the_likelihood_stops_after_the_step_quietly(tmp_path, cap
         return _gaussian(thetas)
 
     with pytest.raises(KeyboardInterrupt, match=r"^\d+ steps saved to .*ckpt\.npz$") as stop:
-        _mcmc.run_chain(
-            signalled, _start(), names=["a", "b"], steps=300, seed=5, checkpoint=path
-        )
+        _mcmc.run_chain(signalled, _start(), names=["a", "b"], steps=300, seed=5, checkpoint=path)
     out, err = capfd.readouterr()
     assert "Exception while calling your likelihood" not in out + err
     assert "Traceback" not in out + err
@@ -62,9 +60,7 @@ def test_sigint_inside_the_likelihood_stops_after_the_step_quietly(tmp_path, cap
 
 def test_progress_reports_steps_target_acceptance_and_tau():
     seen = []
-    _mcmc.run_chain(
-        _gaussian, _start(), names=["a", "b"], steps=120, seed=1, progress=seen.append
-    )
+    _mcmc.run_chain(_gaussian, _start(), names=["a", "b"], steps=120, seed=1, progress=seen.append)
     assert [p.step for p in seen] == list(range(1, 121))
     assert all(p.target == 120 and not p.auto for p in seen)
     assert all(0.0 <= p.acceptance <= 1.0 for p in seen)

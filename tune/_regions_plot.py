@@ -54,6 +54,7 @@ def regions_figure(
     margin: float = 0.0,
     kd_max: float | None = None,
     title: str | None = None,
+    joint: str = "rotary",
 ):
     """A matplotlib Figure of the passive region and the stable regions for each K_h.
 
@@ -63,8 +64,13 @@ def regions_figure(
         human_stiffness: K_h [N m/rad] values, one boundary each.
         margin: passivity margin delta drawn as a second, dashed line.
         kd_max: top of the K_d axis (default: a few times b and the marked K_d).
+        joint: "rotary" or "prismatic": the axes' units (N m/rad or N/m, ...).
     """
     from matplotlib.figure import Figure
+
+    from diffsim._units import impedance_units
+
+    u = impedance_units(joint)
 
     period = sample_period
     delay = delay_samples * period
@@ -98,7 +104,7 @@ def regions_figure(
             boundary[finite],
             kd_grid[finite],
             lw=1.5,
-            label=f"stability limit (stable left), K_h = {kh:g} N m/rad",
+            label=f"stability limit (stable left), K_h = {kh:g} {u.stiffness}",
         )
         if finite.any():
             right = max(right, float(np.max(boundary[finite])))
@@ -107,8 +113,17 @@ def regions_figure(
         right = max(right, kp)
     ax.set_xlim(0, 1.1 * right if right > 0 else 1.0)
     ax.set_ylim(0, top)
-    ax.set_xlabel("K_p [N m/rad]")
-    ax.set_ylabel("K_d [N m s/rad]")
-    ax.set_title(title or f"b = {damping:.3g} N m s/rad, T = {period * 1e3:g} ms")
+    ax.set_xlabel(f"K_p [{u.stiffness}]")
+    ax.set_ylabel(f"K_d [{u.damping}]")
+    ax.set_title(title or f"b = {damping:.3g} {u.damping}, T = {period * 1e3:g} ms")
+    if kd is not None and kd >= damping:
+        ax.text(
+            0.02,
+            0.98,
+            f"K_d = {kd:.3g} >= b: no K_p is passive at this K_d",
+            transform=ax.transAxes,
+            va="top",
+            fontsize="small",
+        )
     ax.legend(fontsize="small", loc="best")
     return fig

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=floats,
         default=[100.0, 1000.0, 10000.0],
         metavar="K1,K2,...",
-        help="human stiffnesses [N m/rad] (default 100,1000,10000)",
+        help="human stiffnesses [N m/rad, or N/m on a prismatic joint] (default 100,1000,10000)",
     )
     parser.add_argument(
         "--human-damping", type=float, default=0.0, help="human damping [N m s/rad] (default 0)"
@@ -107,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
             human_stiffness=args.human_stiffness,
             human_damping=args.human_damping,
             delay_samples=answer["delay_samples"],
+            joint=model.joint.kind,
         )
         with atomic_open(args.output, "wb", force=args.force) as f:
             figure.savefig(f, format="png", dpi=120)
@@ -115,28 +116,48 @@ def run(args: argparse.Namespace) -> int:
 
         print(json.dumps(jsonable(answer), indent=2))
     else:
-        _print(answer)
+        _print(answer, model.joint.kind)
     return 0
 
 
-def _print(a: dict) -> None:
+def _print(a: dict, joint: str) -> None:
+    from .._units import impedance_units
+
+    u = impedance_units(joint)
+
     def verdict(x):
         return "n/a (no --kp)" if x is None else ("yes" if x else "NO")
 
     print(
-        f"joint: inertia {a['inertia']:.6g} kg m^2, damping b {a['damping']:.6g} N m s/rad; "
-        f"T = {a['sample_period'] * 1e3:.6g} ms, delay {a['delay_samples']} sample(s)"
+        f"joint ({joint}): inertia {a['inertia']:.6g} {u.inertia}, damping b "
+        f"{a['damping']:.6g} {u.damping}; T = {a['sample_period'] * 1e3:.6g} ms, delay "
+        f"{a['delay_samples']} sample(s)"
     )
     if a["kp"] is not None:
-        print(f"gains: K_p = {a['kp']:.6g} N m/rad, K_d = {a['kd']:.6g} N m s/rad")
+        print(f"gains: K_p = {a['kp']:.6g} {u.stiffness}, K_d = {a['kd']:.6g} {u.damping}")
     print(f"passive: {verdict(a['passive'])}   stable: {verdict(a['stable'])}")
-    print(f"passive K_p limit at K_d = {a['kd']:.6g}: {a['kp_limit_passive']:.6g} N m/rad")
+    limit = a["kp_limit_passive"]
+    print(f"passive K_p limit at K_d = {a['kd']:.6g}: {limit:.6g} {u.stiffness}")
+    if limit < 0:
+        # Colgate's condition b > K_p (T/2 + T_d) + |K_d| solved for K_p: below zero when
+        # |K_d| alone exceeds the damping b the sampled loop may spend.
+        print(
+            f"  (negative: no stiffness is passive at this K_d. The virtual damping |K_d| = "
+            f"{abs(a['kd']):.6g} exceeds the joint's own damping b = {a['damping']:.6g} "
+            f"{u.damping}, which is all a sampled-data loop may spend before it can return "
+            f"more energy than it takes; passive gains need |K_d| < b, then K_p <= "
+            f"(b - |K_d|) / (T/2 + T_d).)"
+        )
     if a.get("passivity_margin") is not None:
         print(
-            f"passivity margin b - K_p (T/2 + T_d) - |K_d|: {a['passivity_margin']:.6g} N m s/rad"
+            f"passivity margin b - K_p (T/2 + T_d) - |K_d|: {a['passivity_margin']:.6g} {u.damping}"
         )
     for kh, limit in a["kp_limit_stable"].items():
-        line = f"K_h = {kh} N m/rad: stable K_p limit {limit:.6g}" if limit else f"K_h = {kh}:"
+        line = (
+            f"K_h = {kh} {u.stiffness}: stable K_p limit {limit:.6g} {u.stiffness}"
+            if limit
+            else f"K_h = {kh} {u.stiffness}:"
+        )
         m = a["margins"].get(kh)
         if m:
             gm = m["gain_margin_db"]

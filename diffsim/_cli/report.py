@@ -52,10 +52,15 @@ def _gains(path, document: dict):
             import tune
 
             return tune.regions_figure(
-                values["inertia"], values["damping"], 1.0 / rate, kp=kp, kd=kd
+                values["inertia"],
+                values["damping"],
+                1.0 / rate,
+                kp=kp,
+                kd=kd,
+                joint=document.get("joint", "rotary"),
             )
 
-    return gains_section(gains, regions)
+    return gains_section(gains, regions, joint=document.get("joint", "rotary"))
 
 
 def _check_gains(gains: dict, path) -> dict:

@@ -143,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
             "model": str(args.model),
             "posterior": args.posterior,
             "reference": args.reference,
+            "baseline_source": "default" if baseline is None else "model",
             "targets": {"stiffness": task.target_stiffness, "damping": task.target_damping}
             if task.kind == "impedance"
             else None,
