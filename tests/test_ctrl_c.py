@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from identify import _mcmc
+from identify.bayes import _mcmc
 from tests.conftest import ROOT
 
 MEAN = np.array([1.0, -2.0])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from diffsim._cli import main
-from diffsim._report import Image, Paragraph, Section, Table, Warnings, render
+from tune.report import Image, Paragraph, Section, Table, Warnings, render
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -230,14 +230,31 @@ def test_gains_section(tmp_path):
             "kd": {"value": 0.05, "unit": "N m s/rad"},
         },
         "baseline": {"kp": {"value": 10.0}, "kd": {"value": 0.02}},
-        "constraints": {"passivity_margin": 0.1},
+        "baseline_source": "default",
+        "constraints": {
+            "passivity": {"margin": 0.0584, "unit": "N m s/rad", "ok": True},
+            "stability_kh_100": {"margin": -0.001, "unit": "1 - |z|max", "ok": False,
+                                 "gain_margin_db": 3.23, "phase_margin_deg": 1.24},
+        },  # fmt: skip
+        "performance": {"cost": 0.0035, "objective": 0.0035, "rmse": 0.0035, "peak_torque": 4.97},
+        "baseline_performance": {"cost": 0.0051, "objective": 0.0051, "rmse": 0.0051},
     }
     (tmp_path / "gains.json").write_text(json.dumps(gains))
     out = tmp_path / "r.html"
     assert main(["report", str(path), "--gains", str(tmp_path / "gains.json"), "-o", str(out)]) == 0
     html = out.read_text()
     assert len(_images(html)) == figures + 1 and "<h2>Gains</h2>" in html
-    assert re.search(r"<tr><td>kp</td><td>20</td><td>N m/rad</td><td>10</td></tr>", html)
+    assert re.search(r"<tr><td>kp</td><td>20</td><td>10</td><td>N m/rad</td></tr>", html)
+    assert "half the passive limit 2b/T" in html  # what the baseline is
+    assert "{&#39;" not in html and "{'" not in html  # tables, not Python dicts
+    row = r"<tr><td>stability kh 100</td><td>-0.001</td><td>1 - \|z\|max</td><td>NO</td>"
+    assert re.search(row + r"<td>gain margin 3.23 dB, phase margin 1.24 deg</td></tr>", html)
+    # rmse, cost and objective are one number here (no penalty): one row, with its unit
+    assert re.search(r"<tr><td>rmse</td><td>0.0035</td><td>0.0051</td><td>rad</td></tr>", html)
+    assert "<td>cost</td>" not in html and "<td>objective</td>" not in html
+    assert re.search(r"<tr><td>peak torque</td><td>4.97</td><td>-</td><td>N m</td></tr>", html)
+    assert "rendered \" +" not in html and "render-check\" data-images=\"" in html
+    assert re.search(r"<div id=\"render-check\"[^>]* hidden>", html)  # no text for a reader
 
 
 def test_refusals_write_nothing(tmp_path, capsys):

@@ -48,7 +48,7 @@ def _rate(task) -> str:
 
 @contextlib.contextmanager
 def chain_bar(console: Console, enabled: bool = True) -> Iterator[Callable | None]:
-    """A callback for `identify._mcmc.ChainProgress` drawing a bar (None when not enabled:
+    """A callback for `identify.bayes._mcmc.ChainProgress` drawing a bar (None when not enabled:
     the sampler then logs its checkpoints instead)."""
     if not enabled:
         yield None

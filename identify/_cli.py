@@ -108,11 +108,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _trials(paths, names, joint):
     """The trials of the recordings at `paths` (those called `names`, if given), walking trials
     expanded to `joint`'s swings, each checked now and named by its file (not after a fit)."""
+    from diffsim._errors import InputError
+    from diffsim._mcap import read_recording
     from identify._data import trial_data
     from identify._walking import expand
-
-    from .._errors import InputError
-    from .._mcap import read_recording
 
     for path in paths:
         _check_not_a_log(path)
@@ -137,7 +136,7 @@ _LOG_SUFFIXES = (".csv", ".tsv", ".txt", ".mat")
 
 
 def _check_not_a_log(path) -> None:
-    from .._errors import InputError
+    from diffsim._errors import InputError
 
     suffix = Path(path).suffix.lower()
     if suffix in _LOG_SUFFIXES:
@@ -219,16 +218,15 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
+    from diffsim._files import check_writable, write_json
     from identify import identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
-    from .._files import check_writable, write_json
-
     check_writable(args.output, force=args.force)  # before any work
     request = None
     if args.mcmc or args.resume:
-        from identify._posterior import mcmc_request
+        from identify.bayes._posterior import mcmc_request
 
         request = mcmc_request(
             args.output,
@@ -262,9 +260,8 @@ def run(args: argparse.Namespace) -> int:
         )
     document = result_document(result)
     if request is not None:
-        from identify._posterior import sample_for_model
-
-        from ._progress import chain_bar
+        from diffsim._cli._progress import chain_bar
+        from identify.bayes._posterior import sample_for_model
 
         try:
             with chain_bar(console, console.is_terminal) as progress:
@@ -341,7 +338,7 @@ def _posterior_summary(console, document) -> None:
     90 % interval, with each one's autocorrelation time and effective sample size."""
     from rich.table import Table
 
-    from .._units import parameter_unit
+    from diffsim._units import parameter_unit
 
     mcmc = document["mcmc"]
     table = Table(
