@@ -290,27 +290,49 @@ def _summary(console, result, output) -> None:
     from rich.table import Table
 
     fit = result.chosen
-    table = Table(title=f"{result.joint} joint, {fit.friction} friction -> {output}")
-    for column in ("parameter", "value", "std", "unit"):
+    ratio = result.per_unit_inertia
+    caption = None
+    if ratio:
+        caption = (
+            "per unit inertia: no trial applies a torque, so the inertia is fixed to 1 and "
+            "every torque term is its ratio to the inertia"
+        )
+    table = Table(
+        title=f"{result.joint} joint, {fit.friction} friction -> {output}", caption=caption
+    )
+    spread = f"std (bootstrap, {_replicates(fit)} refits)" if fit.bootstrap else "std"
+    for column in ("parameter", "value", spread, "unit"):
         table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
     from diffsim._units import parameter_unit
 
     for name, value in fit.values.items():
         std = "fixed" if name in fit.fixed else f"{fit.std[name]:.3g}"
-        table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint))
+        table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint, ratio))
     console.print(table)
-    trials = Table(title="fit per trial (position)")
-    for column in ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p"):
-        trials.add_column(column, justify="right")
     rows = [(t, "") for t in fit.trials] + [(t, " (validation)") for t in result.validation]
+    delays = any("delay" in t for t, _ in rows)
+    trials = Table(
+        title="fit per trial (position)",
+        caption="Ljung-Box p: the chance of residuals this autocorrelated were they white "
+        "noise; near 0, they hold structure the model does not explain, and the intervals "
+        "allow for it (HAC or bootstrap)",
+    )
+    columns = ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p") + (
+        ("input delay [ms]",) if delays else ()
+    )
+    for column in columns:
+        trials.add_column(column, justify="right")
     for t, tag in rows:
         m = t["metrics"]
+        p = m["ljung_box"]["p_value"]
+        delay = (f"{1e3 * t['delay']:.3g}" if "delay" in t else "-",) if delays else ()
         trials.add_row(
             t["name"] + tag,
             f"{m['rmse']:.3g}",
             f"{m['relative_error_percent']:.3g}",
             f"{m['fit_percent']:.4g}",
-            f"{m['ljung_box']['p_value']:.2g}",
+            "< 1e-15" if p < 1e-15 else f"{p:.2g}",
+            *delay,
         )
     console.print(trials)
     if len(result.fits) > 1:
@@ -326,6 +348,10 @@ def _summary(console, result, output) -> None:
         f"{optimiser['status']} after {optimiser['iterations']} iterations, "
         f"{result.wall_time:.1f} s"
     )
+
+
+def _replicates(fit) -> int | str:
+    return fit.uncertainty.get("bootstrap", {}).get("replicates", "?")
 
 
 def _log(message: str) -> None:

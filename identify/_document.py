@@ -24,7 +24,7 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         std = fit.std[name]
         entry = {
             "value": value,
-            "unit": parameter_unit(name, result.joint),
+            "unit": parameter_unit(name, result.joint, result.per_unit_inertia),
             "std": std,
             "ci95": [value - Z95 * std, value + Z95 * std],
         }
@@ -51,6 +51,7 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         "criteria": {m: f.criteria for m, f in result.fits.items()},
         "warnings": fit.warnings,
         "notes": result.notes,
+        "per_unit_inertia": result.per_unit_inertia,
         "wall_time": result.wall_time,
     }
     if result.frequency_response:

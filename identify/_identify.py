@@ -103,6 +103,9 @@ class IdentifyResult:
     controller: dict | None
     notes: list[str]
     wall_time: float
+    # No trial applies a torque: the inertia is fixed to 1 and the torque-scaled values are
+    # ratios to it (their units are per unit inertia, `diffsim._units.parameter_unit`).
+    per_unit_inertia: bool = False
 
     @property
     def friction(self) -> str:
@@ -249,12 +252,17 @@ def identify(
         controller=_shared_controller(data),
         notes=notes,
         wall_time=time.perf_counter() - started,
+        per_unit_inertia=_torque_scale_unknown(data, fix or {}),
     )
+
+
+def _torque_scale_unknown(data: Sequence[TrialData], fix: Mapping[str, float]) -> bool:
+    return not any(t.forced for t in data) and "inertia" not in fix
 
 
 def _notes(data: Sequence[TrialData], fix: Mapping[str, float]) -> list[str]:
     notes = []
-    if not any(t.forced for t in data) and "inertia" not in fix:
+    if _torque_scale_unknown(data, fix):
         notes.append(
             "no trial applies a torque, so the torque scale is unknown: inertia is fixed to 1 "
             "and every other torque parameter (damping, friction, gravity) is its ratio to "

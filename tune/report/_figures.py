@@ -27,26 +27,36 @@ def png(figure: Figure, *, dpi: int = 110) -> bytes:
 
 
 def fit_overlay(trace: Mapping, *, title: str, unit: str, band: Mapping | None = None) -> Figure:
-    """Measured against simulated position (and the posterior band), residuals below."""
+    """Measured against simulated position above; below, on its own scale, the residual
+    (measured - simulated) and the posterior band about the simulation, where a fit close
+    enough to hide one line under the other still shows its difference."""
     t = np.asarray(trace["time"])
     measured, predicted = np.asarray(trace["measured"]), np.asarray(trace["predicted"])
-    fig = Figure(figsize=(8.0, 4.2), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
-    if band is not None:
-        tb = np.asarray(band["time"])
-        top.fill_between(
-            tb, band["q05"], band["q95"], color=_BAND, alpha=0.3, lw=0, label="posterior 90 %"
-        )
-    top.plot(t, measured, label="measured", **_MEASURED)
-    top.plot(t, predicted, label="simulated (least squares)", **_MODEL)
+    fig = Figure(figsize=(8.0, 4.6), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2.0, 1.2))
+    # Measured wide and light under the simulation drawn thin and dashed: both stay visible.
+    top.plot(t, measured, label="measured", color="0.55", lw=2.4, alpha=0.8)
+    top.plot(t, predicted, label="simulated (least squares)", **{**_MODEL, "ls": "--", "lw": 0.9})
     top.set_ylabel(f"position [{unit}]")
     top.set_title(title)
     top.legend(fontsize="small", loc="best")
-    residual = measured - predicted
-    bottom.plot(t, residual, color="tab:red", lw=0.6)
+    if band is not None:
+        tb = np.asarray(band["time"])
+        about = np.interp(tb, t, predicted)
+        bottom.fill_between(
+            tb,
+            np.asarray(band["q05"]) - about,
+            np.asarray(band["q95"]) - about,
+            color=_BAND,
+            alpha=0.35,
+            lw=0,
+            label="posterior 90 % band - simulated",
+        )
+    bottom.plot(t, measured - predicted, color="tab:red", lw=0.6, label="residual")
     bottom.axhline(0.0, color="0.5", lw=0.5)
-    bottom.set_ylabel(f"residual [{unit}]")
+    bottom.set_ylabel(f"measured - simulated [{unit}]", fontsize="small")
     bottom.set_xlabel("time [s]")
+    bottom.legend(fontsize="x-small", loc="best")
     return fig
 
 
@@ -127,7 +137,7 @@ def corner(
     samples: np.ndarray, names: Sequence[str], *, reference: Sequence[float] | None = None
 ) -> Figure:
     """Marginal histograms on the diagonal, pairwise 2-D histograms below; `reference` (the
-    least-squares values) marked."""
+    least-squares values) marked. `names` label the axes (give them with their units)."""
     p = len(names)
     size = min(1.9 * p, 13.0)
     fig = Figure(figsize=(size, size), layout="constrained")
@@ -163,7 +173,8 @@ def corner(
 
 
 def trace_plot(trace: np.ndarray, steps: np.ndarray, names: Sequence[str], *, burn: int) -> Figure:
-    """Every walker's path [steps, walkers, p] per parameter; the burn-in shaded."""
+    """Every walker's path [steps, walkers, p] per parameter; the burn-in shaded. `names`
+    label the axes (give them with their units)."""
     p = len(names)
     fig = Figure(figsize=(8.0, 1.3 * p + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(p, 1, sharex=True, squeeze=False)[:, 0])

@@ -86,7 +86,14 @@ def summary_table(document: Mapping[str, Any]) -> Table:
                 else ["-", "-", "-"]
             )
         rows.append(row + [ok[name]])
-    return Table(header, rows, caption="identified parameters (SI units)")
+    caption = "identified parameters (SI units)"
+    if document.get("per_unit_inertia"):
+        caption = (
+            "identified parameters per unit inertia (SI units divided by the inertia's): no "
+            "trial applies a torque, so the torque scale is unknown; the inertia is fixed to 1 "
+            "and every torque term is its ratio to the inertia"
+        )
+    return Table(header, rows, caption=caption)
 
 
 def _metrics_table(document) -> Table:
@@ -116,10 +123,24 @@ def _metrics_table(document) -> Table:
                     _g(m.get("fit_percent")),
                     _g(m.get("rmse")),
                     _g(m.get("relative_error_percent")),
-                    _g(m.get("ljung_box", {}).get("p_value"), 3),
+                    _ljung_box(m.get("ljung_box", {}).get("p_value")),
                 ]
             )
-    return Table(header, rows, caption="fit metrics of the simulated position")
+    return Table(
+        header,
+        rows,
+        caption="fit metrics of the simulated position. Ljung-Box p: the chance of residuals "
+        "this autocorrelated were they white noise; near 0 (as with most real logs), they hold "
+        "structure the model does not explain (unmodelled dynamics, coloured noise), so the "
+        "plain Gauss-Newton std would be too narrow: the intervals shown allow for it (HAC "
+        "covariance, or the bootstrap)",
+    )
+
+
+def _ljung_box(p) -> str:
+    if isinstance(p, int | float) and 0 <= p < 1e-15:
+        return "< 1e-15"  # the chi-square tail underflows: "0" would read as exact
+    return _g(p, 3)
 
 
 def all_warnings(document: Mapping[str, Any]) -> list[str]:
@@ -195,8 +216,8 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
             f"burn-in {mcmc['burn_in']} discarded, thinned by {mcmc['thin']}: "
             f"{mcmc['samples']} samples; mean acceptance fraction "
             f"{mcmc['acceptance_fraction']:.2f}; likelihood {mcmc['likelihood']['noise']}; "
-            f"{mcmc['steps_per_autocorrelation_time']:.0f} steps per autocorrelation time "
-            f"(at least 50 wanted)."
+            f"the chain spans {mcmc['steps_per_autocorrelation_time']:.0f} autocorrelation "
+            f"times of its slowest coordinate (at least 50 wanted for reliable estimates)."
         ),
         Table(
             ["parameter", "autocorrelation time [steps]", "effective samples", "prior"],
@@ -218,16 +239,23 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
     reference = [values.get(n, math.nan) for n in shown]
     blocks.append(
         _image(
-            F.corner(samples["samples"][:, : len(shown)], shown, reference=reference),
+            F.corner(
+                samples["samples"][:, : len(shown)],
+                _labels(shown, samples, document),
+                reference=reference,
+            ),
             "posterior corner plot (orange: least-squares values; dotted: 5 and 95 % quantiles)",
         )
     )
     blocks.append(
         _image(
             F.trace_plot(
-                samples["trace"], samples["trace_steps"], names, burn=int(mcmc["burn_in"])
+                samples["trace"],
+                samples["trace_steps"],
+                _labels(names, samples, document),
+                burn=int(mcmc["burn_in"]),
             ),
-            "trace plots",
+            "trace plots: every walker's path per parameter (SI units)",
         )
     )
     unit = "m" if document.get("joint") == "prismatic" else "rad"
@@ -240,6 +268,22 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
             )
         )
     return blocks
+
+
+def _labels(names, samples, document) -> list[str]:
+    """ "name [unit]" for the axes: the samples file's units, else MODEL.json's."""
+    units = {}
+    if "units" in samples:
+        all_names = [str(n) for n in samples["names"]]
+        units = dict(zip(all_names, [str(u) for u in samples["units"]], strict=False))
+    position = "m" if document.get("joint") == "prismatic" else "rad"
+    out = []
+    for n in names:
+        unit = units.get(n) or document["parameters"].get(n, {}).get("unit")
+        if unit is None and n.startswith("noise_std."):
+            unit = position
+        out.append(f"{n} [{unit}]" if unit else n)
+    return out
 
 
 def _prior_text(spec) -> str:
