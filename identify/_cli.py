@@ -291,16 +291,19 @@ def _summary(console, result, output) -> None:
 
     fit = result.chosen
     ratio = result.per_unit_inertia
-    caption = None
+    captions = []
     if ratio:
-        caption = (
+        captions.append(
             "per unit inertia: no trial applies a torque, so the inertia is fixed to 1 and "
             "every torque term is its ratio to the inertia"
         )
+    if fit.bootstrap:
+        captions.append(f"std: a moving-block residual bootstrap of {_replicates(fit)} refits")
     table = Table(
-        title=f"{result.joint} joint, {fit.friction} friction -> {output}", caption=caption
+        title=f"{result.joint} joint, {fit.friction} friction -> {output}",
+        caption="; ".join(captions) or None,
     )
-    spread = f"std (bootstrap, {_replicates(fit)} refits)" if fit.bootstrap else "std"
+    spread = "std (bootstrap)" if fit.bootstrap else "std"
     for column in ("parameter", "value", spread, "unit"):
         table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
     from diffsim._units import parameter_unit
