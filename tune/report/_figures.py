@@ -35,8 +35,8 @@ def fit_overlay(trace: Mapping, *, title: str, unit: str, band: Mapping | None =
     fig = Figure(figsize=(8.0, 4.6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2.0, 1.2))
     # Measured wide and light under the simulation drawn thin and dashed: both stay visible.
-    top.plot(t, measured, label="measured", color="0.55", lw=2.4, alpha=0.8)
-    top.plot(t, predicted, label="simulated (least squares)", **{**_MODEL, "ls": "--", "lw": 0.9})
+    top.plot(t, measured, label="measured", color="0.6", lw=3.2, alpha=0.6)
+    top.plot(t, predicted, label="simulated (least squares)", **{**_MODEL, "ls": "--", "lw": 1.1})
     top.set_ylabel(f"position [{unit}]")
     top.set_title(title)
     top.legend(fontsize="small", loc="best")
@@ -52,9 +52,9 @@ def fit_overlay(trace: Mapping, *, title: str, unit: str, band: Mapping | None =
             lw=0,
             label="posterior 90 % band - simulated",
         )
-    bottom.plot(t, measured - predicted, color="tab:red", lw=0.6, label="residual")
+    bottom.plot(t, measured - predicted, color="tab:red", lw=0.6, label="measured - simulated")
     bottom.axhline(0.0, color="0.5", lw=0.5)
-    bottom.set_ylabel(f"measured - simulated [{unit}]", fontsize="small")
+    bottom.set_ylabel(f"residual [{unit}]")
     bottom.set_xlabel("time [s]")
     bottom.legend(fontsize="x-small", loc="best")
     return fig

@@ -63,7 +63,9 @@ def identifiability(document: Mapping[str, Any]) -> dict[str, str]:
 
 def summary_table(document: Mapping[str, Any]) -> Table:
     posterior = any("posterior" in e for e in document["parameters"].values())
-    header = ["parameter", "value", "unit", "std", "95 % interval (least squares)"]
+    bootstrap = document.get("uncertainty", {}).get("estimator") == "bootstrap"
+    interval = "95 % interval (bootstrap)" if bootstrap else "95 % interval (least squares)"
+    header = ["parameter", "value", "unit", "std", interval]
     if posterior:
         header += ["posterior mean", "posterior std", "90 % credible interval"]
     header.append("identifiable")
@@ -75,8 +77,8 @@ def summary_table(document: Mapping[str, Any]) -> Table:
             name,
             _g(e["value"], 6),
             e.get("unit", ""),
-            _g(e.get("std")),
-            f"[{_g(ci[0])}, {_g(ci[1])}]",
+            "fixed" if e.get("fixed") else _g(e.get("std")),
+            "-" if e.get("fixed") else f"[{_g(ci[0])}, {_g(ci[1])}]",
         ]
         if posterior:
             p = e.get("posterior")
