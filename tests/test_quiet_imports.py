@@ -25,11 +25,17 @@ def _python(code: str) -> subprocess.CompletedProcess:
 
 
 def test_walking_and_tuning_imports_print_no_warp_or_jaxopt_notice():
-    done = _python("import diffsim.leg._simulate_walking, tune._optimise, tune._walking")
+    code = (
+        "import warnings\n"
+        "import diffsim.leg._simulate_walking, tune._optimise, tune._walking\n"
+        "warnings.warn('another deprecation', DeprecationWarning)\n"
+    )
+    done = _python(code)
     assert done.returncode == 0, done.stderr
     assert done.stdout == ""
     assert "Failed to import" not in done.stderr
     assert "JAXopt is no longer maintained" not in done.stderr
+    assert "another deprecation" in done.stderr  # the filter is JAXopt's notice alone
 
 
 def test_only_the_absent_warp_notices_are_dropped():
@@ -41,13 +47,3 @@ def test_only_the_absent_warp_notices_are_dropped():
     )
     # Warp installed but failing is news; a submodule of an absent warp is the same absence.
     assert news(printed) == ["Failed to import warp: CUDA driver version is insufficient"]
-
-
-def test_other_deprecation_warnings_of_jaxopt_still_show():
-    code = (
-        "import warnings\n"
-        "import tune._jaxopt\n"
-        "warnings.warn('something else', DeprecationWarning)\n"
-    )
-    done = _python(code)
-    assert "something else" in done.stderr

@@ -41,7 +41,8 @@ def _bar(console: Console, *fields: str) -> Progress:
     )
 
 
-def _rate(task) -> str:
+def _rate(bar: Progress, task_id) -> str:
+    task = next(t for t in bar.tasks if t.id == task_id)
     speed = task.speed  # per second, over rich's recent window
     return "-/s" if not speed else f"{speed:.3g}/s"
 
@@ -73,7 +74,7 @@ def chain_bar(console: Console, enabled: bool = True) -> Iterator[Callable | Non
                 description=description,
                 chain=f"acceptance {p.acceptance:.2f}  {tau}",
             )
-            bar.update(task, rate=f"{_rate(bar.tasks[task])} steps")
+            bar.update(task, rate=f"{_rate(bar, task)} steps")
 
         yield update
 
@@ -90,6 +91,6 @@ def tune_bar(console: Console, total: int, enabled: bool = True) -> Iterator[Cal
 
         def update(iteration: int, state: str) -> None:
             bar.update(task, completed=iteration, state=state)
-            bar.update(task, rate=f"{_rate(bar.tasks[task])} it")
+            bar.update(task, rate=f"{_rate(bar, task)} it")
 
         yield update
