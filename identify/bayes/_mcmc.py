@@ -312,6 +312,13 @@ def run_chain(
                     tau = autocorrelation_time(sampler.get_chain())
                     settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
                     old_tau = tau
+                    if progress is None and np.isfinite(tau).any():  # a display shows it
+                        say(
+                            f"auto length: {sampler.iteration} steps, tau "
+                            f"{np.nanmax(tau):.1f}: target 50 tau = "
+                            f"{math.ceil(MIN_TAUS * np.nanmax(tau))} steps, once tau changes "
+                            f"by under {_SETTLED:.0%} a block"
+                        )
                     if (
                         np.all(np.isfinite(tau))
                         and sampler.iteration >= MIN_TAUS * tau.max()
