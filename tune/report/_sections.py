@@ -170,7 +170,10 @@ def _overlays(document, unit: str) -> list:
             )
             blocks.append(
                 _image(
-                    figure, f"{role} {t['name']}: measured and simulated position, residual below"
+                    figure,
+                    f"{role} {t['name']}: measured and simulated position; below, on its own "
+                    "scale, the residual and (with a posterior) the 90 % band about the "
+                    "simulation",
                 )
             )
     return blocks
