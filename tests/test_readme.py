@@ -98,6 +98,9 @@ def _environment(clone: Path, bin_dir: Path) -> dict[str, str]:
     shim = bin_dir / "diffsim"
     shim.write_text(f'#!/bin/sh\nexec {shlex.quote(sys.executable)} -m diffsim "$@"\n')
     shim.chmod(0o755)
+    python = bin_dir / "python"  # blocks that run a script say `python`, as in a venv
+    python.write_text(f'#!/bin/sh\nexec {shlex.quote(sys.executable)} "$@"\n')
+    python.chmod(0o755)
     env = dict(os.environ)
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
     env["PYTHONPATH"] = str(clone)
