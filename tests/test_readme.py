@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 RUN = ("sh", "python")
 _MARK = re.compile(r"<!--\s*readme-test:\s*(skip|slow)\s*:\s*(\S.*?)\s*-->")
-_BLOCK_TIMEOUT = 900  # seconds; a block this slow belongs under a `slow` mark
+_BLOCK_TIMEOUT = 1800  # seconds: a hang, not load (the MCMC block took over 900 s at load 17)
 
 
 @dataclasses.dataclass(frozen=True)
