@@ -172,6 +172,7 @@ def identify(
         controller=_shared_controller(data),
         notes=notes,
         wall_time=time.perf_counter() - started,
+        per_unit_inertia=_torque_scale_unknown(data, fix or {}),
     )
 
 
@@ -206,9 +207,13 @@ class _Setup:
     seed: int
 
 
+def _torque_scale_unknown(data: Sequence[TrialData], fix: Mapping[str, float]) -> bool:
+    return not any(t.forced for t in data) and "inertia" not in fix
+
+
 def _notes(data: Sequence[TrialData], fix: Mapping[str, float]) -> list[str]:
     notes = []
-    if not any(t.forced for t in data) and "inertia" not in fix:
+    if _torque_scale_unknown(data, fix):
         notes.append(
             "no trial applies a torque, so the torque scale is unknown: inertia is fixed to 1 "
             "and every other torque parameter (damping, friction, gravity) is its ratio to "

@@ -57,6 +57,9 @@ class IdentifyResult:
     controller: dict | None
     notes: list[str]
     wall_time: float
+    # No trial applies a torque: the inertia is fixed to 1 and the torque-scaled values are
+    # ratios to it (their units are per unit inertia, `diffsim._units.parameter_unit`).
+    per_unit_inertia: bool = False
 
     @property
     def friction(self) -> str:

@@ -107,8 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         say("terminated", "")
         return 128 + signal.SIGTERM
-    except KeyboardInterrupt:
-        say("interrupted", "")
+    except KeyboardInterrupt as e:  # one line: what was saved, if anything (its message)
+        say("interrupted", f": {e}" if e.args else "")
         return 130
     except MemoryError:
         say("error: ", "out of memory: an input or option asks for more than this machine has")

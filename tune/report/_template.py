@@ -61,15 +61,15 @@ TEMPLATE = """<!DOCTYPE html>
 {% endfor %}
 </section>
 {% endfor %}
-<div id="render-check" data-images="{{ images }}" data-rendered="pending"></div>
+<div id="render-check" data-images="{{ images }}" data-rendered="pending" hidden></div>
 <script>
-  // Count the figures the browser decoded: what the headless-browser test reads back.
+  // Count the figures the browser decoded: what the headless-browser test reads back from
+  // the attribute (the element is hidden: it is no text for a reader).
   window.addEventListener("load", function () {
     var images = Array.prototype.slice.call(document.images);
     var rendered = images.filter(function (im) { return im.complete && im.naturalWidth > 0; });
     var check = document.getElementById("render-check");
     check.setAttribute("data-rendered", String(rendered.length));
-    check.textContent = "rendered " + rendered.length + " of " + images.length + " images";
   });
 </script>
 </body>
