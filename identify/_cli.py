@@ -303,9 +303,7 @@ def run(args: argparse.Namespace) -> int:
                     )
             except KeyboardInterrupt as e:
                 if e.args:  # the chain was saved: say how to go on, in the one line main prints
-                    raise KeyboardInterrupt(
-                        f"{e}; the same command with --resume continues"
-                    ) from None
+                    raise type(e)(f"{e}; the same command with --resume continues") from None
                 raise
             for warning in document["mcmc"]["warnings"]:
                 print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)

@@ -190,12 +190,12 @@ def test_sigterm_checkpoints_like_ctrl_c_and_exits_143(tmp_path):
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
-    assert err.splitlines() == ["diffsim chain: terminated"], err
-    saved = [line for line in out.splitlines() if line.startswith("interrupted: ")]
-    steps = int(saved[0].split()[1])
+    # One line, from the chain's own interruption: how many steps the checkpoint holds.
+    (line,) = err.splitlines()
+    assert line.startswith("diffsim chain: terminated: ") and line.endswith(f"saved to {ckpt}"), err
+    steps = int(line.removeprefix("diffsim chain: terminated: ").split()[0])
     with np.load(ckpt) as f:
-        assert f["chain"].shape[0] == steps and steps % 50 != 0 or steps >= 50
-    assert "continue with --resume" in saved[0]
+        assert f["chain"].shape[0] == steps and steps >= 50
 
 
 def test_a_fresh_tuning_never_replaces_its_checkpoint_without_force(tmp_path, capsys):

@@ -104,8 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         say("error: ", e.render(args._flags))
         return 2
-    except Terminated:
-        say("terminated", "")
+    except Terminated as e:
+        say("terminated", f": {e}" if e.args else "")
         return 128 + signal.SIGTERM
     except KeyboardInterrupt as e:  # one line: what was saved, if anything (its message)
         say("interrupted", f": {e}" if e.args else "")

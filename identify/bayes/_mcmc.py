@@ -245,9 +245,10 @@ def read_checkpoint(path: Path, names, walkers: int, problem: str = "") -> emcee
     if found != expected:
         raise InputError(
             "the checkpoint was written from other data, model or options (the recordings, "
-            "friction, fixed or bounded parameters, priors or seed differ); drop --resume to "
+            "friction, fixed or bounded parameters, priors or seed differ); drop resume to "
             "start anew",
             path=path,
+            parameter="resume",
         )
     if data["chain"].ndim != 3:
         raise InputError(
@@ -366,11 +367,12 @@ def run_chain(
                         )
                     if converged:
                         break
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             if path is not None and sampler.iteration:
                 write_checkpoint(path, sampler.backend, names, seed, problem)
-                # The message is the one line a command prints for the interruption.
-                raise KeyboardInterrupt(f"{sampler.iteration} steps saved to {path}") from None
+                # The message is the one line a command prints for the interruption; the type
+                # (Ctrl-C, or a SIGTERM's subclass) sets the exit code.
+                raise type(e)(f"{sampler.iteration} steps saved to {path}") from None
             raise
     if path is not None:
         write_checkpoint(path, sampler.backend, names, seed, problem)
