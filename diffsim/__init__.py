@@ -7,7 +7,7 @@ Names are loaded on first use (PEP 562), so `import diffsim` and the CLI's file 
 (`import`, `inspect`, `export`) do not pay for importing JAX.
 """
 
-import importlib
+from ._lazy import lazy_exports
 
 _EXPORTS = {
     "InputError": "._errors",
@@ -59,15 +59,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'diffsim' has no attribute {name!r}") from None
-    module = importlib.import_module(module_name, __name__)
-    value = module if module_name.lstrip(".") == name else getattr(module, name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 def __dir__():

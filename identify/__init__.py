@@ -9,7 +9,7 @@ Names are loaded on first use (PEP 562), so `diffsim --help` and the CLI's subco
 modules (`identify._cli`) do not pay for importing JAX.
 """
 
-import importlib
+from diffsim._lazy import lazy_exports
 
 _EXPORTS = {
     "TrialData": "._data",
@@ -41,14 +41,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'identify' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module_name, __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 def __dir__():

@@ -7,7 +7,7 @@ Names are loaded on first use (PEP 562), so `diffsim --help` does not pay for im
 and walking tuning (MuJoCo MJX and the leg, about a second) only when asked for.
 """
 
-import importlib
+from diffsim._lazy import lazy_exports
 
 _EXPORTS = {
     "check_gains": "._check",
@@ -50,14 +50,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'tune' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module_name, __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 def __dir__():

@@ -10,7 +10,7 @@ One file, no external resources, readable offline.
 Names are loaded on first use (PEP 562): Jinja2 and matplotlib only when a page is drawn.
 """
 
-import importlib
+from diffsim._lazy import lazy_exports
 
 _EXPORTS = {
     "Image": "._html",
@@ -28,14 +28,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    try:
-        module_name = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'tune.report' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module_name, __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS, globals())
 
 
 def __dir__():
