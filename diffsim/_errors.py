@@ -46,6 +46,12 @@ class _NamesParameters(Exception):
         return self._join(message)
 
 
+def found(value, limit: int = 60) -> str:
+    """A short repr of a bad value for an error line (a 1 MB list is not repeated back)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
+
+
 class InputError(_NamesParameters, ValueError):
     """Bad input from the user: the message names the file, the channel and the sample, and
     `parameter` the setting (a keyword of the library's functions) it is about, if any."""

@@ -107,7 +107,7 @@ def import_log(
         if s.role in ("position", "reference") and joint == "rotary" and s.unit in (None, "rad"):
             _warn_if_degrees(values[s.role], s, path)
     metadata: dict[str, Any] = {
-        "source": path.name,
+        "source": _utf8(path.name),
         "channels": [s.text for s in specs],
         "scales": scales,
     }
@@ -119,7 +119,9 @@ def import_log(
     if gravity is not None:
         metadata["gravity"] = bool(gravity)
     trial_channels = {r: Channel(v, role_unit(r, joint)) for r, v in values.items()}
-    return Recording((Trial(name or path.stem, kind, joint, time, trial_channels, metadata),))
+    return Recording(
+        (Trial(name or _utf8(path.stem), kind, joint, time, trial_channels, metadata),)
+    )
 
 
 def _check_arguments(kind, joint, rate, skip_rows, channels, *, bag=False) -> list[ChannelSpec]:
@@ -228,6 +230,7 @@ class _TextSource:
         if not rows:
             raise InputError("a header row but no data rows", path=path)
         _check_rectangular(rows, path)
+        _check_decimal_commas(rows, self.delimiter, path)
         self.lines = [n for n, _ in rows]
         self.rows = [cells for _, cells in rows]
         self.samples = len(rows)
@@ -395,9 +398,16 @@ def _load_mat(path: Path) -> dict[str, Any]:
     scipy's MAT v5 reader is C code that some corrupt headers crash (a segmentation fault on a
     flipped type or complex flag, found by tests/test_reader_properties.py); in a child the
     crash is an `InputError`, not the end of diffsim. Costs a few tenths of a second.
+
+    The child runs isolated (`-I`: no current directory, script directory, user site or
+    PYTHON* variables on its path) from the interpreter's own directory: a `pickle.py` or
+    `scipy/` planted beside the data or in the working directory is never imported.
     """
     child = subprocess.run(
-        [sys.executable, "-c", _LOADMAT, str(path)], capture_output=True, check=False
+        [sys.executable, "-I", "-c", _LOADMAT, os.path.abspath(path)],
+        capture_output=True,
+        check=False,
+        cwd=os.path.dirname(os.path.abspath(sys.executable)),
     )
     if child.returncode < 0:
         name = signal.Signals(-child.returncode).name
@@ -409,6 +419,12 @@ def _load_mat(path: Path) -> dict[str, Any]:
         lines = child.stderr.decode(errors="replace").strip().splitlines() or ["no reason"]
         raise InputError(f"not a MAT file scipy can read: {lines[-1]}", path=path)
     return pickle.loads(child.stdout)  # our own child's pickle of scipy's arrays
+
+
+def _utf8(name: str) -> str:
+    """A file name's bytes that are not UTF-8 (a Latin-1 name: lone surrogates in Python) as
+    U+FFFD: a recording's names and metadata are UTF-8 text."""
+    return name.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
 
 
 def _mat_field(value, field: str, parent: str, source: _MatSource):
@@ -461,6 +477,26 @@ def _check_rectangular(rows: list[tuple[int, list[str]]], path: Path) -> None:
                 path=path,
                 parameter="skip_rows",
             )
+
+
+def _check_decimal_commas(rows: list[tuple[int, list[str]]], delimiter, path: Path) -> None:
+    # "0,25" in a one-column log split at its comma is two integer columns, "0" and "25":
+    # a position of all zeros, silently. Told apart from a two-column integer log by the
+    # fraction's leading zero ("0,05"), which an integer column never writes.
+    if delimiter != "," or any(len(cells) != 2 for _, cells in rows):
+        return
+    cells = [c for _, row in rows for c in row]
+    if any(not c.lstrip("+-").isdigit() for c in cells):
+        return
+    n, (whole, fraction) = next(
+        ((n, row) for n, row in rows if len(row[1]) > 1 and row[1].startswith("0")), (0, ("", ""))
+    )
+    if n:
+        raise InputError(
+            f"line {n}: {whole},{fraction} looks like one number with a decimal comma; diffsim "
+            "reads decimal points (convert the commas, or give the columns as tab-separated)",
+            path=path,
+        )
 
 
 def _is_number(cell: str) -> bool:

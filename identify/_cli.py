@@ -28,6 +28,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--bounds", action="append", metavar="NAME=LO:HI", help="keep a parameter inside"
     )
     parser.add_argument(
+        "--start",
+        action="append",
+        metavar="NAME=VALUE",
+        help="start the fit of a parameter here (SI units; repeatable), not at its "
+        "equation-error estimate",
+    )
+    parser.add_argument(
+        "--multistart",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also solve from N starts around the start at once (scrambled Sobol, magnitudes "
+        "within 4x) and keep the lowest cost; for far or doubtful starts",
+    )
+    parser.add_argument(
+        "--substeps",
+        type=int,
+        default=10,
+        metavar="N",
+        help="plant substeps per sample in the fit's simulations (default 10); more if a "
+        "warning says the step is too coarse",
+    )
+    parser.add_argument(
         "--validate", action="append", default=[], metavar="REC.mcap", help="held-out recordings"
     )
     parser.add_argument(
@@ -39,7 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--joint",
         choices=("knee", "ankle"),
         default="knee",
-        help="the leg joint a walking recording's swings identify (default knee)",
+        help="the leg joint a walking recording's swings identify (default knee); in "
+        "`import`, --joint is the joint's type (rotary, prismatic) instead",
     )
     parser.add_argument(
         "--bootstrap",
@@ -96,6 +120,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mcmc.add_argument(
         "--resume", action="store_true", help="continue the chain of MODEL.mcmc-checkpoint.npz"
     )
+    mcmc.add_argument(
+        "--keep-checkpoint",
+        action="store_true",
+        help="keep MODEL.mcmc-checkpoint.npz after a finished run (to --resume it to more "
+        "--steps); by default it is removed once MODEL.json is written",
+    )
 
 
 def _trials(paths, names, joint):
@@ -106,6 +136,8 @@ def _trials(paths, names, joint):
     from identify._data import trial_data
     from identify._walking import expand
 
+    for path in paths:
+        _check_not_a_log(path)
     recorded = [(path, t) for path in paths for t in read_recording(path).trials]
     if names:
         known = {t.name for _, t in recorded}
@@ -120,6 +152,22 @@ def _trials(paths, names, joint):
             trial_data(one, source=str(path))
             trials.append(one)
     return trials
+
+
+# Logs `diffsim import` reads; identify reads only the recordings it writes.
+_LOG_SUFFIXES = (".csv", ".tsv", ".txt", ".mat")
+
+
+def _check_not_a_log(path) -> None:
+    from diffsim._errors import InputError
+
+    suffix = Path(path).suffix.lower()
+    if suffix in _LOG_SUFFIXES:
+        raise InputError(
+            f"a {suffix} log, not a recording (.mcap): convert it first, e.g. "
+            f"`diffsim import {path} -o {Path(path).stem}.mcap --kind KIND --channel ROLE=COLUMN`",
+            path=path,
+        )
 
 
 def compilation_cache(disabled: bool = False) -> Path | None:
@@ -193,12 +241,15 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from diffsim._files import check_writable, write_json
-    from identify import identify, result_document
+    from diffsim._cli._rate import check_seed
+    from diffsim._cli._text import markup, printable
+    from diffsim._files import check_writable, output_set, write_json
+    from identify import FitOptions, identify, result_document
     from identify._data import parse_window
     from identify._parameters import check_physical, parse_assignments, parse_bounds
 
     check_writable(args.output, force=args.force)  # before any work
+    check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
         from identify.bayes._posterior import mcmc_request
@@ -214,66 +265,117 @@ def run(args: argparse.Namespace) -> int:
         )
     fix = parse_assignments(args.fix, "--fix")
     bounds = parse_bounds(args.bounds)
-    check_physical(fix, bounds)  # before reading any recording
+    start = parse_assignments(args.start, "--start")
+    _flags(lambda: check_physical(fix, bounds))  # before reading any recording
+    options = _flags(lambda: FitOptions(substeps=args.substeps, multistart=args.multistart))
     window = parse_window(args.window)
     trials = _trials(args.recordings, args.trial, args.joint)
     validate = _trials(args.validate, None, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
-        result = identify(
-            trials,
-            friction=args.friction,
-            fix=fix,
-            bounds=bounds,
-            validate=validate,
-            window=window,
-            progress=lambda stage: status.update(stage),
-            bootstrap=args.bootstrap,
-            seed=args.seed,
-            bootstrap_block=args.bootstrap_block,
-            delay=args.delay,
+        result = _flags(
+            lambda: identify(
+                trials,
+                friction=args.friction,
+                fix=fix,
+                bounds=bounds,
+                start=start,
+                validate=validate,
+                window=window,
+                delay=args.delay,
+                options=options,
+                bootstrap=args.bootstrap,
+                bootstrap_block=args.bootstrap_block,
+                seed=args.seed,
+                progress=lambda stage: status.update(markup(stage)),
+            )
         )
     document = result_document(result)
-    if request is not None:
-        from identify.bayes._posterior import sample_for_model
+    with output_set():  # the samples, then MODEL.json: renamed together once both are written
+        if request is not None:
+            from diffsim._cli._progress import chain_bar
+            from identify.bayes._posterior import sample_for_model
 
-        document, posterior = sample_for_model(
-            result, document, request, progress=console.is_terminal, say=lambda m: console.print(m)
-        )
-        for warning in document["mcmc"]["warnings"]:
-            print(f"diffsim identify: warning: MCMC: {warning}", file=sys.stderr)
-    write_json(args.output, document, force=args.force)
-    _summary(Console(), result, args.output)
+            try:
+                with chain_bar(console, console.is_terminal) as progress:
+                    document, posterior = sample_for_model(
+                        result, document, request, progress=progress, say=_log
+                    )
+            except KeyboardInterrupt as e:
+                if e.args:  # the chain was saved: say how to go on, in the one line main prints
+                    raise type(e)(f"{e}; the same command with --resume continues") from None
+                raise
+            for warning in document["mcmc"]["warnings"]:
+                print(f"diffsim identify: warning: MCMC: {printable(warning)}", file=sys.stderr)
+        write_json(args.output, document, force=args.force)
+    if request is not None and not args.keep_checkpoint:
+        # Only now: MODEL.json and the samples are written, so the chain is not lost.
+        request.checkpoint.unlink(missing_ok=True)
+    out = Console()
+    _summary(out, result, args.output)
+    if request is not None:
+        _posterior_summary(out, document)
     for warning in result.warnings:
-        print(f"diffsim identify: warning: {warning}", file=sys.stderr)
+        print(f"diffsim identify: warning: {printable(warning)}", file=sys.stderr)
+    # Last: the optimiser's status and the model's adequacy, never "converged" alone.
+    out.print(f"{result.status} ({result.wall_time:.1f} s)", highlight=False, soft_wrap=True)
     return 0
 
 
 def _summary(console, result, output) -> None:
     from rich.table import Table
 
-    fit = result.chosen
-    table = Table(title=f"{result.joint} joint, {fit.friction} friction -> {output}")
-    for column in ("parameter", "value", "std", "unit"):
-        table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
+    from diffsim._cli._text import markup
     from diffsim._units import parameter_unit
 
+    fit = result.chosen
+    ratio = result.per_unit_inertia
+    captions = []
+    if ratio:
+        captions.append(
+            "per unit inertia: no trial applies a torque, so the inertia is fixed to 1 and "
+            "every torque term is its ratio to the inertia"
+        )
+    if fit.bootstrap:
+        captions.append(f"std: a moving-block residual bootstrap of {_replicates(fit)} refits")
+    table = Table(
+        title=markup(f"{result.joint} joint, {fit.friction} friction -> {output}"),
+        caption="; ".join(captions) or None,
+    )
+    spread = "std (bootstrap)" if fit.bootstrap else "std"
+    for column in ("parameter", "value", spread, "unit"):
+        table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
     for name, value in fit.values.items():
         std = "fixed" if name in fit.fixed else f"{fit.std[name]:.3g}"
-        table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint))
+        table.add_row(name, f"{value:.6g}", std, parameter_unit(name, result.joint, ratio))
     console.print(table)
-    trials = Table(title="fit per trial (position)")
-    for column in ("trial", "RMSE", "rel. err. %", "fit %", "Ljung-Box p"):
-        trials.add_column(column, justify="right")
     rows = [(t, "") for t in fit.trials] + [(t, " (validation)") for t in result.validation]
+    delays = any("delay" in t for t, _ in rows)
+    trials = Table(
+        title="fit per trial (position): segments, and a free run of the whole trial",
+        caption="Ljung-Box p: the chance of residuals this autocorrelated were they white "
+        "noise; near 0, they hold structure the model does not explain, and the intervals "
+        "allow for it (HAC or bootstrap)",
+    )
+    columns = ("trial", "RMSE", "fit %", "RMSE/noise", "Ljung-Box p", "free-run RMSE",
+               "free-run fit %", "substep sens.") + (("input delay [ms]",) if delays else ())  # fmt: skip
+    for column in columns:
+        trials.add_column(column, justify="right", no_wrap=column == "trial")
     for t, tag in rows:
-        m = t["metrics"]
+        m, run = t["metrics"], t.get("free_run", {})
+        diverged = "diverged_at" in run
+        p = m["ljung_box"]["p_value"]
+        delay = (f"{1e3 * t['delay']:.3g}" if "delay" in t else "-",) if delays else ()
         trials.add_row(
-            t["name"] + tag,
+            markup(t["name"]) + tag,
             f"{m['rmse']:.3g}",
-            f"{m['relative_error_percent']:.3g}",
             f"{m['fit_percent']:.4g}",
-            f"{m['ljung_box']['p_value']:.2g}",
+            f"{m['rmse'] / m['noise_std']:.3g}" if m["noise_std"] > 0 else "-",
+            "< 1e-15" if p < 1e-15 else f"{p:.2g}",
+            "diverged" if diverged else f"{run.get('rmse', float('nan')):.3g}",
+            "-" if diverged else f"{run.get('fit_percent', float('nan')):.4g}",
+            f"{t['substep_sensitivity']:.2g}",
+            *delay,
         )
     console.print(trials)
     if len(result.fits) > 1:
@@ -284,8 +386,72 @@ def _summary(console, result, output) -> None:
             mark = " *" if name == fit.friction else ""
             criteria.add_row(name + mark, f"{f.criteria['aic']:.1f}", f"{f.criteria['bic']:.1f}")
         console.print(criteria)
-    optimiser = fit.optimiser
-    console.print(
-        f"{optimiser['status']} after {optimiser['iterations']} iterations, "
-        f"{result.wall_time:.1f} s"
+
+
+def _replicates(fit) -> int | str:
+    return fit.uncertainty.get("bootstrap", {}).get("replicates", "?")
+
+
+def _log(message: str) -> None:
+    """A line on stderr, unwrapped (rich wraps at 80 columns off a terminal)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def _posterior_summary(console, document) -> None:
+    """The posterior beside the least-squares table: the same parameters, mean, std and the
+    90 % interval, with each one's autocorrelation time and effective sample size."""
+    from rich.table import Table
+
+    from diffsim._units import parameter_unit
+
+    mcmc = document["mcmc"]
+    table = Table(
+        title=f"posterior (MCMC: {mcmc['walkers']} walkers x {mcmc['steps']} steps, "
+        f"{mcmc['samples']} samples after burn-in {mcmc['burn_in']}, thinning {mcmc['thin']})"
     )
+    for column in ("parameter", "mean", "std", "5 %", "95 %", "tau [steps]", "ESS", "unit"):
+        table.add_column(column, justify="left" if column in ("parameter", "unit") else "right")
+    tau, ess = mcmc["autocorrelation_time"], mcmc["effective_sample_size"]
+    for name, entry in document["parameters"].items():
+        p = entry.get("posterior")
+        if p is None:
+            continue
+        table.add_row(
+            name,
+            f"{p['mean']:.6g}",
+            f"{p['std']:.3g}",
+            f"{p['q05']:.6g}",
+            f"{p['q95']:.6g}",
+            f"{tau[name]:.1f}" if name in tau else "",
+            f"{ess[name]:.0f}" if name in ess else "",
+            parameter_unit(name, document["joint"]),
+        )
+    console.print(table)
+    console.print(
+        f"acceptance {mcmc['acceptance_fraction']:.2f}; the chain spans "
+        f"{mcmc['steps_per_autocorrelation_time']:.0f} autocorrelation times (of the slowest "
+        f"coordinate; 50 are needed for reliable estimates); "
+        + ("converged" if mcmc["converged"] else "NOT converged: see the warnings")
+    )
+
+
+# The library names its arguments; the CLI's messages name the flags that set them.
+_FLAGS = {"start": "--start", "multistart": "--multistart", "substeps": "--substeps",
+          "bootstrap_block": "--bootstrap-block", "bootstrap": "--bootstrap",
+          "friction": "--friction", "delay": "--delay", "fix": "--fix", "bounds": "--bounds"}  # fmt: skip
+
+
+def _flags(call):
+    """`call()`, its `InputError` reworded to name the flag where it names an argument."""
+    from diffsim._errors import InputError
+
+    try:
+        return call()
+    except InputError as e:
+        text = str(e)
+        for name, flag in _FLAGS.items():
+            text = text.replace(f" with {name}:", f" with {flag}:")
+        head, _, rest = text.partition(" ")
+        if head in _FLAGS:
+            text = f"{_FLAGS[head]} {rest}"
+        raise InputError(text) from None

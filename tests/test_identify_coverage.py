@@ -4,8 +4,8 @@
 The sweep is `slow` (a few minutes on two cores); the fast test checks what makes it pass:
 the cost has no washboard of local minima about the truth (the integrator locates friction
 reversals within a step, `diffsim._integrator`), so one Levenberg-Marquardt run ends where a
-run started at the truth ends, and the intervals reported (HAC, `identify._covariance`)
-describe its scatter. The restarts along `stribeck_velocity` (`identify._multistart`) stay as
+run started at the truth ends, and the intervals reported (HAC, `identify.lsq._covariance`)
+describe its scatter. The restarts along `stribeck_velocity` (`identify.lsq._multistart`) stay as
 a guard for costs that do have neighbouring minima; the first test checks their move.
 """
 
@@ -17,7 +17,7 @@ import pytest
 import diffsim as ds
 from diffsim._synthetic import synthetic_recording
 from diffsim.documents.model import Model
-from identify import identify
+from identify import FitOptions, identify
 from identify._parameters import parameterise
 from identify.lsq import _multistart as M
 from identify.lsq import _output_error as O
@@ -80,7 +80,7 @@ def test_one_fit_ends_where_a_fit_from_the_truth_ends():
     # With a whole step of friction applied against the end velocity, seed 0's fit stopped
     # one rung of a washboard away (stribeck_velocity 9 % low), and fits started at the truth
     # slid 5 to 15 std to a neighbouring rung.
-    single = identify(_recordings(0), friction="stribeck", restarts=False)
+    single = identify(_recordings(0), friction="stribeck", options=FitOptions(restarts=False))
     problem = single.chosen.problem
     param, solve = problem.param, _solver(problem)
     fit = solve(problem.x)

@@ -216,16 +216,18 @@ def test_identify_mcmc_survives_random_kills(inputs, tmp_path):
     work, whole = tmp_path / "killed", tmp_path / "whole"
     work.mkdir(), whole.mkdir()
     command = _cli(inputs["recording"], "--friction", "viscous", "-o", "m.json", "--mcmc")
-    command = [command[0], command[1], "identify", *command[2:], "--steps", "2000", "--seed", "3"]
+    command = [command[0], command[1], "identify", *command[2:], "--steps", "2000", "--seed", "3",
+               "--keep-checkpoint"]  # fmt: skip
     ckpt = work / "m.mcmc-checkpoint.npz"
 
     def steps():
         from identify.bayes._mcmc import read_checkpoint
 
-        with np.load(ckpt) as f:  # "walkers=N;theta=a,b,..."
-            walkers, names = str(f["fingerprint"]).split(";")
+        with np.load(ckpt) as f:  # "walkers=N;theta=a,b,...;problem=HEX"
+            walkers, names, problem = str(f["fingerprint"]).split(";")
         names = names.removeprefix("theta=").split(",")
-        backend = read_checkpoint(ckpt, names, int(walkers.removeprefix("walkers=")))
+        walkers, problem = int(walkers.removeprefix("walkers=")), problem.removeprefix("problem=")
+        backend = read_checkpoint(ckpt, names, walkers, problem)
         assert np.all(np.isfinite(backend.chain)) and np.all(np.isfinite(backend.log_prob))
         return backend.iteration
 

@@ -37,7 +37,7 @@ from . import _objectives as O
 from ._loop import SampledLoop
 from ._options import Constraints, Solver, default_margin
 from ._problem import Problem, Static, constraint_names, objective_scale
-from ._solver import solve
+from ._solver import Progress, solve
 from ._verify import spread, traces, verify
 
 DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
@@ -142,7 +142,7 @@ def tune(
     constraints: Constraints = DEFAULT_CONSTRAINTS,
     solver: Solver = DEFAULT_SOLVER,
     mesh: Mesh | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[Progress], None] | None = None,
 ) -> TunedGains:
     """Tune a controller's gains for a task.
 
@@ -156,7 +156,8 @@ def tune(
         constraints: passivity margin, stability requirement, share, gain boxes.
         solver: iterations, tolerance, checkpoints.
         mesh: the 1-D device mesh the samples are sharded over (default: all devices).
-        progress: called with a line per checkpoint written or read.
+        progress: called after each iteration with a `tune.Progress` (iteration, objective,
+            constraint violation, and a note when a checkpoint is written or read).
 
     Raises:
         diffsim.InputError: no gains are passive with this damping and margin, or the
@@ -226,33 +227,29 @@ def tune(
     tuned = gains_of(outcome.x)
     report = verify(joint, robust_joints, task, structure, tuned, **check)
     picked_best = False
-    if not _feasible(report) and not np.array_equal(outcome.best_x, outcome.x):
+    if not np.array_equal(outcome.best_x, outcome.x):
+        # The best point met at a multiplier update (feasible with the least objective, else
+        # the least violating), when the fresh check ranks it above the last iterate.
         best = verify(joint, robust_joints, task, structure, gains_of(outcome.best_x), **check)
-        if _worst(best)[1] > _worst(report)[1]:
+        if _rank(best) < _rank(report):
             tuned, report = gains_of(outcome.best_x), best
             picked_best = True
-    restored = None
-    if not _feasible(report):
-        restored = _restore(
-            outcome.x,
-            lower / scale,
-            lambda x: verify(joint, robust_joints, task, structure, gains_of(x), **check),
-        )
-        if restored is not None:
-            tuned, report = gains_of(restored[0]), restored[1]
     base = verify(joint, robust_joints, task, structure, start, **check)
     baseline_gains = {n: float(start[n]) for n in gain_names}
     warnings = _warnings(outcome, report, base, solver)
     if picked_best:
         warnings.append(
-            "the optimiser's last point misses a constraint; the gains are the least violating "
-            "point it met at a multiplier update instead"
+            "the optimiser's last point ranks below the best point it met at a multiplier "
+            "update (feasible with a lower objective, or less violating): the gains are that "
+            "point"
         )
-    if restored is not None:
+    moved_start = not np.allclose(outcome.start, np.asarray(x_start))
+    if moved_start:
         warnings.append(
-            f"the optimiser's last point misses a constraint; the gains are the last feasible "
-            f"point on the way from it to the box's lower corner ({restored[2]:.3g} of the way "
-            f"from the corner)"
+            "the baseline misses a constraint: the optimiser started from the first feasible "
+            "point on the way to it from zero gains ("
+            + ", ".join(f"{n} {v:.4g}" for n, v in gains_of(outcome.start).items())
+            + ")"
         )
     if _feasible(base) and _objective(base) < _objective(report):
         warnings.append(
@@ -282,7 +279,10 @@ def tune(
             "maxiter": solver.maxiter,
             "residual": outcome.residual,
             "residual_definition": "||x - P(x - grad L(x))||, x = gains / upper bounds, "
-            "L = objective / baseline objective + augmented-Lagrangian terms",
+            "L = objective / the start's objective + augmented-Lagrangian terms",
+            "complementarity": outcome.complementarity,
+            "complementarity_definition": "max_i |max(g_i, -lambda_i / mu)| (0 at a KKT point)",
+            "start": gains_of(outcome.start),
             "tol": solver.tol,
             "converged": outcome.converged,
             "stop": outcome.stop,
@@ -303,22 +303,12 @@ def tune(
     )
 
 
-def _restore(x, corner, check, steps: int = 10):
-    """(x_t, report, t) for the largest t in [0, 1] found by bisection with x_t = corner +
-    t (x - corner) feasible, or None if the corner itself is not (nothing to pull back to)."""
-    corner = np.asarray(corner)
-    low = check(corner)
-    if not _feasible(low):
-        return None
-    lo, hi, best = 0.0, 1.0, (corner, low, 0.0)
-    for _ in range(steps):
-        t = 0.5 * (lo + hi)
-        report = check(corner + t * (np.asarray(x) - corner))
-        if _feasible(report):
-            lo, best = t, (corner + t * (np.asarray(x) - corner), report, t)
-        else:
-            hi = t
-    return best
+def _rank(report) -> tuple[int, float]:
+    """Feasible before infeasible; then the lower objective, or the smaller worst violation."""
+    if _feasible(report):
+        return 0, _objective(report)
+    name, margin = _worst(report)
+    return 1, -margin / _scale_of(report, name)
 
 
 def _objective(report) -> float:

@@ -46,12 +46,12 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import jaxopt
 import numpy as np
 from jaxtyping import Array, Float
 
 from diffsim import leg
 
+from ._jaxopt import jaxopt
 from ._loop import SampledLoop
 from ._options import HUMAN_STIFFNESS, default_margin
 from ._projection import project_halfspace_box

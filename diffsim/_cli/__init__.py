@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import warnings
 
 GROUP = "diffsim.commands"
 
@@ -83,15 +86,72 @@ def flags(parser: argparse.ArgumentParser) -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .._errors import InputError, SimulationError
+    from ._text import printable
 
+    def say(what: str, text: object) -> None:
+        print(f"diffsim {args.command}: {what}{printable(text)}", file=sys.stderr)
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, DeprecationWarning | PendingDeprecationWarning | ImportWarning):
+            shown(message, category, filename, lineno, file, line)  # for developers, not users
+        elif not issubclass(category, RuntimeWarning):  # numpy's "invalid value": the NaN
+            say("warning: ", message)  # is caught where it would be written or printed
+
+    shown, warnings.showwarning = warnings.showwarning, show
+    terminate = _on_sigterm()
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
-        print(f"diffsim {args.command}: error: {e.render(args._flags)}", file=sys.stderr)
+        say("error: ", e.render(args._flags))
         return 2
-    except KeyboardInterrupt:
-        print(f"diffsim {args.command}: interrupted", file=sys.stderr)
+    except Terminated as e:
+        say("terminated", f": {e}" if e.args else "")
+        return 128 + signal.SIGTERM
+    except KeyboardInterrupt as e:  # one line: what was saved, if anything (its message)
+        say("interrupted", f": {e}" if e.args else "")
         return 130
+    except MemoryError:
+        say("error: ", "out of memory: an input or option asks for more than this machine has")
+        return 2
+    except Exception as e:  # noqa: BLE001 - a bug of ours: one line, never a traceback
+        where = _where(e)
+        say(
+            "internal error: ",
+            f"{type(e).__name__}: {e}{where}. This is a bug in diffsim, not in your input; "
+            "please report it with the command line (DIFFSIM_TRACEBACK=1 shows the traceback)",
+        )
+        if os.environ.get("DIFFSIM_TRACEBACK"):
+            raise
+        return 1
+    finally:
+        warnings.showwarning = shown
+        if terminate is not None:
+            signal.signal(signal.SIGTERM, terminate)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a job scheduler's stop, `kill`): handled where Ctrl-C is, so a long run
+    writes its checkpoint and says how to resume, then exits 143."""
+
+
+def _on_sigterm():
+    """Raise `Terminated` on SIGTERM; the handler it replaced (None off the main thread)."""
+
+    def handler(signum, frame):
+        raise Terminated
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        return None
+
+
+def _where(e: BaseException) -> str:
+    """' (at file.py:line)' of the innermost frame of ours: enough to find the bug."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(e.__traceback__) if "site-packages" not in f.filename]
+    return f" (at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno})" if frames else ""
 
 
 if __name__ == "__main__":

@@ -10,6 +10,8 @@ HELP = "import a CSV, TXT or MAT log or a ROS 2 bag into a recording (.mcap)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .._recording import JOINTS, KINDS  # one list of each, the recordings' own
+
     parser.add_argument(
         "src",
         metavar="SRC",
@@ -17,9 +19,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
     parser.add_argument(
-        "--kind", required=True, help="trial kind: chirp, free_swing, step, closed_loop, ..."
+        "--kind",
+        required=True,
+        choices=KINDS,
+        metavar="KIND",
+        help="trial kind: " + ", ".join(KINDS),
     )
-    parser.add_argument("--joint", default="rotary", help="rotary (rad, N m) or prismatic (m, N)")
+    parser.add_argument(
+        "--joint",
+        default="rotary",
+        choices=JOINTS,
+        help="the joint's type: rotary (rad, N m) or prismatic (m, N) (default rotary); "
+        "in `identify`, --joint names a leg joint (knee, ankle) instead",
+    )
     parser.add_argument("--rate", type=float, metavar="HZ", help="sample rate, if no time column")
     parser.add_argument(
         "--skip-rows", type=int, default=0, metavar="N", help="lines to drop before any header"
@@ -48,23 +60,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import warnings
 
     from .._errors import InputError
-    from .._files import check_writable
+    from .._files import check_finite, check_writable, parse_json
     from .._importers import import_log
     from .._mcap import write_recording
+    from ._text import printable
 
     check_writable(args.output, force=args.force)  # before any work
     controller = None
     if args.controller is not None:
         try:
-            controller = json.loads(args.controller)
+            controller = parse_json(args.controller)
         except ValueError as e:
             raise InputError(f"--controller is not JSON: {e}") from None
         if not isinstance(controller, dict):
             raise InputError("--controller must be a JSON object, e.g. '{\"kp\": 1.0}'")
+        check_finite(controller, "--controller")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         recording = import_log(
@@ -79,10 +92,10 @@ def run(args: argparse.Namespace) -> int:
             gravity=None if args.gravity is None else args.gravity == "on",
         )
     for w in caught:  # one line each, without Python's file:line prefix
-        print(f"diffsim import: warning: {w.message}", file=sys.stderr)
+        print(f"diffsim import: warning: {printable(w.message)}", file=sys.stderr)
     if args.kind == "closed_loop" and controller is None:
         print(
-            f"diffsim import: warning: {args.src}: a closed_loop log without --controller: "
+            f"diffsim import: warning: {printable(args.src)}: a closed_loop log without --controller: "
             "identify would fit it as open-loop playback of its recorded torque (no feedback "
             "from the simulated position), and warns so; give the controller that made it, "
             'e.g. --controller \'{"type": "cascade", "kp": ..., "kv": ...}\'',
@@ -91,8 +104,10 @@ def run(args: argparse.Namespace) -> int:
     write_recording(args.output, recording, force=args.force)
     trial = recording.trials[0]
     print(
-        f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
-        f"{trial.time.size} samples over {trial.duration:.6g} s, "
-        + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        printable(
+            f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
+            f"{trial.time.size} samples over {trial.duration:.6g} s, "
+            + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+        )
     )
     return 0

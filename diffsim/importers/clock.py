@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 
 from .._errors import InputError
+from .._recording import check_spacing
 
 GAP_FACTOR = 1.5  # as `diffsim inspect` counts gaps: a dropped sample at least
 # Spacings within 0.1 % of the median are a grid (float rounding of k / rate, a quartz
@@ -87,6 +88,7 @@ def checked_time(time, spec, rate: float | None, source, samples: int) -> np.nda
             f"strictly increase (previous sample: {float(time[k - 1])!r} s)",
             path=source.path,
         )
+    check_spacing(time, source.describe(spec.source), path=source.path)
     return time
 
 

@@ -2,7 +2,7 @@
 
 `run_chain(log_prob, initial, steps=...)` drives `emcee.EnsembleSampler(vectorize=True)`: the
 log-posterior takes every walker of a move in one call (a jitted `vmap`, see
-`identify._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
+`identify.bayes._log_posterior`), its walkers sharded over every device by `sharded_log_prob`.
 The moves are a differential-evolution mixture (emcee's DEMove 0.8, a snooker move 0.2, as
 emcee's documentation suggests for unimodal targets): on a correlated
 Gaussian their autocorrelation time is a third of the default stretch move's (12 against 38
@@ -33,7 +33,6 @@ import dataclasses
 import math
 import os
 import time
-import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -43,7 +42,8 @@ from jax.sharding import Mesh
 
 from diffsim import InputError
 from diffsim._batch import batch_mesh, gather, shard_batch
-from diffsim._files import atomic_open
+from diffsim._files import atomic_open, read_npz
+from diffsim._interrupt import deferred_interrupt
 
 from ._log_posterior import LogPosterior, batch_function
 
@@ -172,7 +172,7 @@ def sharded_log_prob(
 @dataclasses.dataclass(frozen=True)
 class _Sharded:
     """A log-posterior whose `batched` places the walker axis on the mesh first: a wrapper,
-    so `identify._log_posterior` stays device-agnostic."""
+    so `identify.bayes._log_posterior` stays device-agnostic."""
 
     posterior: LogPosterior
     mesh: Mesh
@@ -184,15 +184,19 @@ class _Sharded:
 # -- checkpoints --------------------------------------------------------------------------------
 
 
-def _fingerprint(names: Sequence[str], walkers: int) -> str:
-    return f"walkers={walkers};theta=" + ",".join(names)
+def _fingerprint(names: Sequence[str], walkers: int, problem: str = "") -> str:
+    return (
+        f"walkers={walkers};theta=" + ",".join(names) + (f";problem={problem}" if problem else "")
+    )
 
 
-def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: int) -> None:
+def write_checkpoint(
+    path: Path, backend: emcee.backends.Backend, names, seed: int, problem: str = ""
+) -> None:
     """The backend's chain and random state, atomically (`diffsim._files.atomic_open`)."""
     it = backend.iteration
     name, keys, pos, has_gauss, cached = backend.random_state
-    with atomic_open(path, "wb", force=True) as f:
+    with atomic_open(path, "wb", force=True, immediate=True) as f:
         np.savez(
             f,
             chain=backend.chain[:it],
@@ -202,27 +206,60 @@ def write_checkpoint(path: Path, backend: emcee.backends.Backend, names, seed: i
             random_keys=np.asarray(keys),
             random_position=np.array(pos),
             random_gauss=np.array([has_gauss, cached], dtype=np.float64),
-            fingerprint=np.array(_fingerprint(names, backend.nwalkers)),
+            fingerprint=np.array(_fingerprint(names, backend.nwalkers, problem)),
             seed=np.array(seed),
         )
 
 
-def read_checkpoint(path: Path, names, walkers: int) -> emcee.backends.Backend:
-    """An emcee backend holding the checkpoint's chain, ready for the sampler to continue."""
-    try:
-        with np.load(path) as f:
-            data = {k: f[k] for k in f.files}
-    except FileNotFoundError:
-        raise InputError("no checkpoint to resume from", path=path) from None
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-        raise InputError(f"not a readable checkpoint ({e})", path=path) from None
-    if str(data["fingerprint"]) != _fingerprint(names, walkers):
+# Every array a checkpoint holds: (dtype kinds, shape as a function of steps, walkers, theta).
+_CHECKPOINT = {
+    "chain": ("f", lambda s, w, d: (s, w, d)),
+    "log_prob": ("f", lambda s, w, d: (s, w)),
+    "accepted": ("fiu", lambda s, w, d: (w,)),
+    "random_name": ("U", lambda s, w, d: ()),
+    "random_keys": ("iu", lambda s, w, d: (624,)),
+    "random_position": ("iu", lambda s, w, d: ()),
+    "random_gauss": ("f", lambda s, w, d: (2,)),
+    "fingerprint": ("U", lambda s, w, d: ()),
+}
+
+
+def read_checkpoint(path: Path, names, walkers: int, problem: str = "") -> emcee.backends.Backend:
+    """An emcee backend holding the checkpoint's chain, ready for the sampler to continue;
+    `InputError` if it is missing, unreadable, of another problem, or corrupt (a missing
+    array, a wrong shape, NaN in the chain)."""
+    if not Path(path).exists():
+        raise InputError("no checkpoint to resume from", path=path)
+    data = read_npz(path, "checkpoint")
+    for key, (kinds, _) in _CHECKPOINT.items():
+        if key not in data or data[key].dtype.kind not in kinds:
+            raise InputError(f"not a readable checkpoint ({key!r} is missing or wrong)", path=path)
+    found, expected = str(data["fingerprint"]), _fingerprint(names, walkers, problem)
+    if found.split(";problem=")[0] != expected.split(";problem=")[0]:
         raise InputError(
-            f"the checkpoint was written for another problem ({data['fingerprint']}), not "
-            f"{_fingerprint(names, walkers)}; drop resume (or match walkers) to start anew",
+            f"the checkpoint was written for another problem ({found.split(';problem=')[0]}), "
+            f"not {expected.split(';problem=')[0]}; drop resume (or match walkers) to start anew",
             path=path,
             parameter=("resume", "walkers"),
         )
+    if found != expected:
+        raise InputError(
+            "the checkpoint was written from other data, model or options (the recordings, "
+            "friction, fixed or bounded parameters, priors or seed differ); drop resume to "
+            "start anew",
+            path=path,
+            parameter="resume",
+        )
+    if data["chain"].ndim != 3:
+        raise InputError(
+            "not a readable checkpoint ('chain' is not [steps, walkers, theta])", path=path
+        )
+    steps = data["chain"].shape[0]
+    for key, (_, shape) in _CHECKPOINT.items():
+        if data[key].shape != shape(steps, walkers, len(names)):
+            raise InputError(f"not a readable checkpoint ({key!r} has a wrong shape)", path=path)
+    if not (np.all(np.isfinite(data["chain"])) and not np.any(np.isnan(data["log_prob"]))):
+        raise InputError("not a usable checkpoint (its chain holds NaN or inf)", path=path)
     backend = emcee.backends.Backend()
     steps, nwalkers, ndim = data["chain"].shape
     backend.reset(nwalkers, ndim)
@@ -255,9 +292,10 @@ def run_chain(
     resume: bool = False,
     checkpoint_every: int = 100,
     max_steps: int = 100_000,
-    progress: bool = False,
+    progress: Callable[[ChainProgress], None] | None = None,
     moves: str = "de",
     say: Callable[[str], None] = print,
+    problem: str = "",
 ) -> Chain:
     """Sample until the chain holds `steps` steps (all of them, counting a resumed part), or,
     with `steps="auto"`, until it spans 50 autocorrelation times (at most `max_steps`).
@@ -268,9 +306,12 @@ def run_chain(
         names: a name per coordinate (for diagnostics and the checkpoint's fingerprint).
         seed: seeds emcee's random state (a resumed chain keeps its own).
         checkpoint: the `.npz` file to save to (and resume from).
-        progress: show a rich progress bar with the acceptance fraction and tau.
+        progress: called after every step with a `ChainProgress` (steps, target, acceptance,
+            tau) for a display; None: a line per checkpoint through `say` instead.
         moves: "de" (differential evolution mixture) or "stretch" (emcee's default).
         say: where messages go.
+        problem: a digest of the data, model and options (`diffsim._fingerprint`), kept in
+            the checkpoint: a resume of another problem is refused.
     """
     started = time.perf_counter()
     walkers, ndim = initial.shape
@@ -282,7 +323,7 @@ def run_chain(
     if resume:
         if path is None:
             raise InputError("resume needs a checkpoint file", parameter=("resume", "checkpoint"))
-        backend = read_checkpoint(path, names, walkers)
+        backend = read_checkpoint(path, names, walkers, problem)
         say(f"resuming {backend.iteration} steps from {path}")
     sampler = emcee.EnsembleSampler(
         walkers, ndim, log_prob, moves=_moves(moves), vectorize=True, backend=backend
@@ -297,40 +338,44 @@ def run_chain(
             np.asarray(initial, dtype=np.float64), random_state=sampler.random_state
         )
     target = max_steps if auto else int(steps)
-    converged = False
-    old_tau = None
-    with _Progress(progress, None if auto else target, done) as bar:
+    converged, old_tau = _auto_rule_so_far(sampler.get_chain()) if auto and done else (False, None)
+    with _Progress(progress, None if auto else target) as bar, deferred_interrupt() as ctrl_c:
         try:
             while sampler.iteration < target:
-                block = min(_AUTO_BLOCK if auto else target, target - sampler.iteration)
+                # auto: blocks end at multiples of _AUTO_BLOCK steps, so that a resumed chain
+                # meets the stopping rule where the uninterrupted one did.
+                block = _AUTO_BLOCK - sampler.iteration % _AUTO_BLOCK if auto else target
+                block = min(block, target - sampler.iteration)
+                if converged:
+                    break
                 for last in sampler.sample(state, iterations=block, store=True):
                     state, it = last, sampler.iteration
                     bar.update(it, sampler)
                     if path is not None and it % checkpoint_every == 0:
-                        write_checkpoint(path, sampler.backend, names, seed)
-                        if not progress:  # the bar shows it; a log says what a kill keeps
+                        write_checkpoint(path, sampler.backend, names, seed, problem)
+                        if progress is None:  # a display shows it; a log says what a kill keeps
                             say(f"checkpoint: {it} steps -> {path}")
+                    ctrl_c.check()  # between steps: not inside emcee's call of log_prob
                 if auto:
-                    tau = autocorrelation_time(sampler.get_chain())
-                    settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
-                    old_tau = tau
-                    if (
-                        np.all(np.isfinite(tau))
-                        and sampler.iteration >= MIN_TAUS * tau.max()
-                        and settled
-                    ):
-                        converged = True
+                    converged, old_tau = _auto_rule(sampler.get_chain(), old_tau)
+                    if progress is None and np.isfinite(old_tau).any():  # a display shows it
+                        say(
+                            f"auto length: {sampler.iteration} steps, tau "
+                            f"{np.nanmax(old_tau):.1f}: target 50 tau = "
+                            f"{math.ceil(MIN_TAUS * np.nanmax(old_tau))} steps, once tau changes "
+                            f"by under {_SETTLED:.0%} a block"
+                        )
+                    if converged:
                         break
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             if path is not None and sampler.iteration:
-                write_checkpoint(path, sampler.backend, names, seed)
-                say(
-                    f"interrupted: {sampler.iteration} steps saved to {path}; "
-                    "continue with resume"
-                )
+                write_checkpoint(path, sampler.backend, names, seed, problem)
+                # The message is the one line a command prints for the interruption; the type
+                # (Ctrl-C, or a SIGTERM's subclass) sets the exit code.
+                raise type(e)(f"{sampler.iteration} steps saved to {path}") from None
             raise
     if path is not None:
-        write_checkpoint(path, sampler.backend, names, seed)
+        write_checkpoint(path, sampler.backend, names, seed, problem)
     chain = sampler.get_chain()
     tau, burn, thin, ess, warnings = diagnose(chain, sampler.backend.accepted, names)
     if auto and not converged:
@@ -350,6 +395,27 @@ def run_chain(
         resumed_from=done,
         converged=converged,
     )
+
+
+def _auto_rule(chain: np.ndarray, old_tau: np.ndarray | None) -> tuple[bool, np.ndarray]:
+    """`--steps auto`'s stopping rule at the end of a block: (stop, tau to compare the next
+    block's with). Stop once the chain spans MIN_TAUS autocorrelation times and tau has
+    settled to _SETTLED of the last block's."""
+    tau = autocorrelation_time(chain)
+    settled = old_tau is not None and np.all(np.abs(tau - old_tau) < _SETTLED * tau)
+    stop = bool(np.all(np.isfinite(tau)) and chain.shape[0] >= MIN_TAUS * tau.max() and settled)
+    return stop, tau
+
+
+def _auto_rule_so_far(chain: np.ndarray) -> tuple[bool, np.ndarray | None]:
+    """The stopping rule replayed at every block end a resumed chain has passed: its state
+    is then the uninterrupted run's at the same step."""
+    stop, tau = False, None
+    for end in range(_AUTO_BLOCK, chain.shape[0] + 1, _AUTO_BLOCK):
+        stop, tau = _auto_rule(chain[:end], tau)
+        if stop:
+            break
+    return stop, tau
 
 
 class SnookerMove(emcee.moves.RedBlueMove):
@@ -386,56 +452,41 @@ def _moves(name: str):
     raise ValueError(f"moves {name!r} is not 'de' or 'stretch'")
 
 
-class _Progress:
-    """A rich progress bar with the running acceptance fraction and tau (or nothing)."""
+@dataclasses.dataclass(frozen=True)
+class ChainProgress:
+    """Where a running chain stands, after a step (for a progress display)."""
 
-    def __init__(self, enabled: bool, total: int | None, done: int):
-        self.enabled = enabled
-        self.total, self.done = total, done
-        self._last_tau = math.nan
-        self._tau_at = 0
+    step: int  # steps in the chain, a resumed part included
+    target: int | None  # the steps asked for; for "auto", 50 tau once tau is estimated (it
+    # may lie behind `step`: "auto" also waits for tau to settle)
+    auto: bool  # the target is learnt (steps="auto"): it moves as tau does
+    acceptance: float  # mean acceptance fraction so far
+    tau: float  # the largest integrated autocorrelation time so far [steps]; nan at first
+
+
+class _Progress:
+    """Calls `callback` with a `ChainProgress` after each step; tau is re-estimated every
+    max(50, steps / 10) steps (it costs a pass over the chain)."""
+
+    def __init__(self, callback: Callable[[ChainProgress], None] | None, total: int | None):
+        self.callback, self.total = callback, total
+        self._tau, self._tau_at = math.nan, 0
 
     def __enter__(self):
-        if not self.enabled:
-            return self
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self._bar = Progress(
-            TextColumn("mcmc"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("acceptance {task.fields[acceptance]}  tau {task.fields[tau]}"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-        )
-        self._bar.__enter__()
-        self._task = self._bar.add_task(
-            "mcmc", total=self.total, completed=self.done, acceptance="-", tau="-"
-        )
         return self
 
     def update(self, iteration: int, sampler: emcee.EnsembleSampler) -> None:
-        if not self.enabled:
+        if self.callback is None:
             return
-        acceptance = float(np.mean(sampler.backend.accepted)) / max(iteration, 1)
         if iteration - self._tau_at >= max(50, iteration // 10):
             self._tau_at = iteration
-            self._last_tau = float(np.nanmax(autocorrelation_time(sampler.get_chain())))
-        tau = (
-            "-"
-            if math.isnan(self._last_tau)
-            else f"{self._last_tau:.1f} (x50 = {50 * self._last_tau:.0f})"
-        )
-        self._bar.update(self._task, completed=iteration, acceptance=f"{acceptance:.2f}", tau=tau)
+            tau = autocorrelation_time(sampler.get_chain())
+            self._tau = float(np.nanmax(tau)) if np.isfinite(tau).any() else math.nan
+        target = self.total
+        if target is None and math.isfinite(self._tau):
+            target = int(math.ceil(MIN_TAUS * self._tau))  # may lie behind: tau not yet settled
+        acceptance = float(np.mean(sampler.backend.accepted)) / max(iteration, 1)
+        self.callback(ChainProgress(iteration, target, self.total is None, acceptance, self._tau))
 
     def __exit__(self, *exc):
-        if self.enabled:
-            self._bar.__exit__(*exc)
         return False

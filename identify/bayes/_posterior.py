@@ -1,8 +1,8 @@
 """sample_posterior(fit) -> Posterior: MCMC from the least-squares optimum, and its outputs.
 
 The chain starts at the output-error optimum of `identify` (walkers drawn from the
-Gauss-Newton approximation about it), samples the log-posterior of `identify._log_posterior`
-with emcee (`identify._mcmc`), and is summarised in physical units:
+Gauss-Newton approximation about it), samples the log-posterior of `identify.bayes._log_posterior`
+with emcee (`identify.bayes._mcmc`), and is summarised in physical units:
 
 - MODEL.json: `parameters[name]["posterior"] = {mean, std, q05, q50, q95}` beside the
   least-squares values, and a top-level "mcmc" key with the diagnostics, the priors, the
@@ -146,7 +146,7 @@ def sample_problem(
     seed: int = 0,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
-    progress: bool = False,
+    progress: Callable[[_mcmc.ChainProgress], None] | None = None,
     predictive_draws: int = 200,
     covariances: tuple[np.ndarray, np.ndarray] | None = None,
     nuisance: str = "auto",
@@ -158,13 +158,13 @@ def sample_problem(
         problem: the optimum and layout the least-squares fit kept (`ModelFit.problem`).
         trial_names: the name of each trial (channel) of the problem, in order.
         std: least-squares standard deviations (they size the default priors).
-        priors: a PRIORS.toml (`identify._priors`) overriding the defaults.
+        priors: a PRIORS.toml (`identify.bayes._priors`) overriding the defaults.
         walkers: ensemble size (default max(32, 2 x dimensions + 2), even).
         steps: chain length, counting a resumed part, or "auto" (until 50 tau).
         seed: for the walkers' start and emcee's moves.
         checkpoint: `.npz` saved every 100 steps, on Ctrl-C and at the end.
         resume: continue the chain in `checkpoint`.
-        progress: a rich progress bar.
+        progress: called after every step (`identify.bayes._mcmc.ChainProgress`), for a display.
         predictive_draws: posterior draws simulated for the predictive bands.
         covariances: the least-squares fit's (Gauss-Newton, robust) covariances of the free
             physical parameters [free, free]: the likelihood's curvature is adjusted to the
@@ -191,9 +191,21 @@ def sample_problem(
         resume=resume,
         progress=progress,
         say=say,
+        problem=_problem_digest(problem, start, seed),
     )
     chain = _posterior_checks.checked(start, chain, std or {})
     return _posterior_of(start, chain, problem, trial_names, predictive_draws)
+
+
+def _problem_digest(problem: FitProblem, start: Start, seed: int) -> str:
+    """What a checkpoint's chain depends on: the trials' data and inputs, the optimum it
+    starts from (model, friction, fixed and bounded terms), the priors, the likelihood, the
+    seed; a checkpoint of another digest is refused on --resume."""
+    from diffsim._fingerprint import fingerprint
+
+    options = [repr(sorted((n, s.as_dict()) for n, s in start.priors.items()))]
+    options += [repr(start.likelihood.as_dict()), repr(start.coordinates), str(seed)]
+    return fingerprint(problem.problems, problem.x, start.initial, options, structure=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -464,7 +476,16 @@ def mcmc_request(
         raise InputError(
             "resume: no checkpoint to continue", path=request.checkpoint, parameter="resume"
         )
-    check_writable(request.samples, force=force)
+    if not request.resume and not force and request.checkpoint.exists():
+        raise InputError(
+            "exists: a chain of an earlier run; pass resume to continue it or force to start "
+            "anew (replacing it)",
+            path=request.checkpoint,
+            parameter=("resume", "force"),
+        )
+    # The samples are renamed into place before MODEL.json (`diffsim._files.output_set`):
+    # without MODEL.json they are the half of a set a killed run left, which resume redoes.
+    check_writable(request.samples, force=force or (request.resume and not request.output.exists()))
     return request
 
 
@@ -473,7 +494,7 @@ def sample_for_model(
     document: dict[str, Any],
     request: McmcRequest,
     *,
-    progress: bool = False,
+    progress: Callable[[_mcmc.ChainProgress], None] | None = None,
     say: Callable[[str], None] = print,
 ) -> tuple[dict[str, Any], Posterior]:
     """Sample the chosen model's posterior, write the samples `.npz` beside MODEL.json, and
@@ -489,5 +510,9 @@ def sample_for_model(
         progress=progress,
         say=say,
     )
-    write_samples(request.samples, posterior, force=request.force)
+    write_samples(
+        request.samples,
+        posterior,
+        force=request.force or (request.resume and not request.output.exists()),
+    )
     return posterior_document(document, posterior, samples_file=request.samples), posterior

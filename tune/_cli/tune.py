@@ -40,7 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--torque-limit", type=float, help="largest |command| [N m]")
     parser.add_argument("--velocity-limit", type=float, help="largest |velocity| [rad/s]")
     parser.add_argument(
-        "--human-stiffness", type=floats, default=[100.0, 1000.0, 10000.0], metavar="K1,K2,..."
+        "--human-stiffness",
+        type=floats,
+        default=[100.0, 1000.0, 10000.0],
+        metavar="K1,K2,...",
+        help="stiffnesses [N m/rad] of the person (or environment) coupled to the joint: the "
+        "tuned gains must keep the coupled loop stable against each (default 100,1000,10000)",
     )
     parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
     parser.add_argument(
@@ -81,6 +86,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume", action="store_true", help="continue from GAINS.tune-checkpoint.npz"
     )
+    parser.add_argument(
+        "--keep-checkpoint",
+        action="store_true",
+        help="keep GAINS.tune-checkpoint.npz after a finished run (to --resume it to a larger "
+        "--maxiter); by default it is removed once GAINS.json is written",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,6 +128,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
     if args.resume and not checkpoint.exists():
         raise InputError("--resume: no checkpoint to continue", path=checkpoint)
+    if not args.resume and not args.force and checkpoint.exists():
+        raise InputError(
+            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
+            "to start anew (replacing it)",
+            path=checkpoint,
+        )
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -127,14 +144,23 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--min-phase-margin {args.min_phase_margin} must be in [0, 180) deg")
 
     import tune
+    from diffsim._bounds import check_size
     from diffsim.documents.posterior import load_posterior
 
+    if not args.reference:
+        check_size(args.duration * rate, args.substeps, what="--duration x --rate, --substeps")
     joint = model.joint
     structure, baseline = _structure(args, model)
     task = _task(args, joint, rate)
     samples = names = None
     if args.posterior:
-        samples, names = load_posterior(args.posterior)
+        samples, names = load_posterior(args.posterior, model.document.get("parameters", {}))
+        check_size(
+            task.inputs.reference.shape[-1],
+            args.substeps,
+            len(samples),
+            what="--duration x --rate, --substeps, samples of --posterior",
+        )
     constraints = tune.Constraints(
         margin=args.margin,
         stability=tune.StabilityRequirement(
@@ -149,17 +175,23 @@ def run(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
     )
-    result = tune.tune(
-        joint,
-        task,
-        structure=structure,
-        baseline=baseline,
-        samples=samples,
-        names=names,
-        constraints=constraints,
-        solver=solver,
-        progress=print,
-    )
+    from rich.console import Console
+
+    from diffsim._cli._progress import tune_bar
+
+    console = Console(stderr=True)
+    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
+        result = tune.tune(
+            joint,
+            task,
+            structure=structure,
+            baseline=baseline,
+            samples=samples,
+            names=names,
+            constraints=constraints,
+            solver=solver,
+            progress=_progress(bar, console),
+        )
     _check_finite(result, joint)
     feasible = result.status == "feasible"
     document = tune.gains_document(
@@ -168,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
             "model": str(args.model),
             "posterior": args.posterior,
             "reference": args.reference,
+            "baseline_source": "default" if baseline is None else "model",
             "targets": {"stiffness": task.target_stiffness, "damping": task.target_damping}
             if task.kind == "impedance"
             else None,
@@ -190,8 +223,29 @@ def run(args: argparse.Namespace) -> int:
         )
         return INFEASIBLE
     write_json(args.output, document, force=args.force)
-    print(f"tuned {result.structure} gains for task {result.task} -> {args.output}")
+    if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
+        checkpoint.unlink(missing_ok=True)
+    from diffsim._cli._text import printable
+
+    print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
     return 0
+
+
+def _progress(bar, console):
+    """The library's per-iteration report: a bar on a terminal (iteration, objective, largest
+    constraint violation), else only its notes (checkpoints) as lines."""
+
+    def show(p) -> None:
+        if bar is None:
+            if p.note:
+                print(p.note)
+            return
+        if p.note:
+            console.log(p.note)
+        state = "holds" if p.violation <= 0 else f"{p.violation:.3g}"
+        bar(p.iteration, f"objective {p.objective:.4g}  violation {state}")
+
+    return show
 
 
 def _unit(result, name) -> str:
@@ -269,6 +323,7 @@ def _reference(path, trial_name, rate):
     """The reference (else position) channel of a recorded trial, resampled to `rate`."""
     import numpy as np
 
+    from diffsim._bounds import check_size
     from diffsim._errors import InputError
     from diffsim._mcap import read_recording
     from diffsim._simulate import trial_inputs
@@ -291,6 +346,7 @@ def _reference(path, trial_name, rate):
             f"trial {trial.name!r}, channel {role!r}, sample {k}: {values[k]}", path=path
         )
     time = np.asarray(trial.time, dtype=float)
+    check_size((time[-1] - time[0]) * rate, what=f"{path}: trial {trial.name!r} at {rate:g} Hz")
     grid = time[0] + np.arange(int(np.floor((time[-1] - time[0]) * rate)) + 1) / rate
     if grid.size < 2:
         raise InputError(f"trial {trial.name!r} is too short to track", path=path)
@@ -339,8 +395,8 @@ def _print(result) -> None:
     print(
         f"convergence: {'converged' if o['converged'] else 'NOT converged'} after "
         f"{o['iterations']} iterations ({o['stop']}); projected-gradient residual "
-        f"{o['residual']:.3g} (tol {o['tol']:g}), largest constraint violation "
-        f"{o['max_violation']:.3g}"
+        f"{o['residual']:.3g} (tol {o['tol']:g}, relative), complementarity "
+        f"{o['complementarity']:.3g}, largest constraint violation {o['max_violation']:.3g}"
     )
     for warning in result.warnings:
         print(f"diffsim tune: warning: {warning}", file=sys.stderr)
@@ -367,22 +423,15 @@ def _walking(args: argparse.Namespace) -> int:
         raise InputError(f"--settle {args.settle} must be a finite number >= 0")
     if getattr(args, "resume", False) or args.posterior:
         raise InputError("--resume and --posterior are not supported with --task walking")
+    from rich.console import Console
+
+    from diffsim._cli._progress import tune_bar
     from tune._walking import leg_joints, tune_walking
     from tune._walking_document import walking_gains_document
 
-    result = tune_walking(
-        leg_joints(model, args.model),
-        speed=args.speed,
-        subject=args.subject,
-        strides=args.strides,
-        settle=args.settle,
-        sample_period=1.0 / rate,
-        margin=args.margin,
-        human_stiffness=args.human_stiffness,
-        human_damping=args.human_damping,
-        maxiter=args.maxiter,
-        progress=lambda k, v: print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg"),
-    )
+    console = Console(stderr=True)
+    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
+        result = _tune_walking(args, model, rate, tune_walking, leg_joints, bar)
     if not math.isfinite(result.performance["objective"]):
         from diffsim._errors import SimulationError
 
@@ -393,8 +442,34 @@ def _walking(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune_walking(args, model, rate, tune_walking, leg_joints, bar):
+    import math
+
+    def progress(k, v):
+        if bar is None:
+            print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg")
+        else:
+            bar(k, f"rms error {math.degrees(v):.4f} deg")
+
+    return tune_walking(
+        leg_joints(model, args.model),
+        speed=args.speed,
+        subject=args.subject,
+        strides=args.strides,
+        settle=args.settle,
+        sample_period=1.0 / rate,
+        margin=args.margin,
+        human_stiffness=args.human_stiffness,
+        human_damping=args.human_damping,
+        maxiter=args.maxiter,
+        progress=progress,
+    )
+
+
 def _print_walking(result, output) -> None:
-    print(f"tuned walking gains at {result.speed:g} m/s -> {output}")
+    from diffsim._cli._text import printable
+
+    print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
     for label, p in (
         ("table IV/V", result.table_performance),
         ("passive start", result.start_performance),

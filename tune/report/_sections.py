@@ -63,7 +63,9 @@ def identifiability(document: Mapping[str, Any]) -> dict[str, str]:
 
 def summary_table(document: Mapping[str, Any]) -> Table:
     posterior = any("posterior" in e for e in document["parameters"].values())
-    header = ["parameter", "value", "unit", "std", "95 % interval (least squares)"]
+    bootstrap = document.get("uncertainty", {}).get("estimator") == "bootstrap"
+    interval = "95 % interval (bootstrap)" if bootstrap else "95 % interval (least squares)"
+    header = ["parameter", "value", "unit", "std", interval]
     if posterior:
         header += ["posterior mean", "posterior std", "90 % credible interval"]
     header.append("identifiable")
@@ -75,8 +77,8 @@ def summary_table(document: Mapping[str, Any]) -> Table:
             name,
             _g(e["value"], 6),
             e.get("unit", ""),
-            _g(e.get("std")),
-            f"[{_g(ci[0])}, {_g(ci[1])}]",
+            "fixed" if e.get("fixed") else _g(e.get("std")),
+            "-" if e.get("fixed") else f"[{_g(ci[0])}, {_g(ci[1])}]",
         ]
         if posterior:
             p = e.get("posterior")
@@ -86,7 +88,14 @@ def summary_table(document: Mapping[str, Any]) -> Table:
                 else ["-", "-", "-"]
             )
         rows.append(row + [ok[name]])
-    return Table(header, rows, caption="identified parameters (SI units)")
+    caption = "identified parameters (SI units)"
+    if document.get("per_unit_inertia"):
+        caption = (
+            "identified parameters per unit inertia (SI units divided by the inertia's): no "
+            "trial applies a torque, so the torque scale is unknown; the inertia is fixed to 1 "
+            "and every torque term is its ratio to the inertia"
+        )
+    return Table(header, rows, caption=caption)
 
 
 def _metrics_table(document) -> Table:
@@ -99,6 +108,8 @@ def _metrics_table(document) -> Table:
         "RMSE",
         "relative error [%]",
         "Ljung-Box p (whiteness)",
+        "free-run fit [%]",
+        "free-run RMSE",
     ]
     rows = []
     for role, trials in (
@@ -116,10 +127,27 @@ def _metrics_table(document) -> Table:
                     _g(m.get("fit_percent")),
                     _g(m.get("rmse")),
                     _g(m.get("relative_error_percent")),
-                    _g(m.get("ljung_box", {}).get("p_value"), 3),
+                    _ljung_box(m.get("ljung_box", {}).get("p_value")),
+                    _g(t.get("free_run", {}).get("fit_percent")),
+                    _g(t.get("free_run", {}).get("rmse")),
                 ]
             )
-    return Table(header, rows, caption="fit metrics of the simulated position")
+    return Table(
+        header,
+        rows,
+        caption="fit metrics of the simulated position: over the shooting segments, and a "
+        "free run of the whole trial from its fitted initial state. Ljung-Box p: the chance of "
+        "residuals this autocorrelated were they white noise; near 0 (as with most real logs), "
+        "they hold structure the model does not explain (unmodelled dynamics, coloured noise), "
+        "so the plain Gauss-Newton std would be too narrow: the intervals shown allow for it "
+        "(HAC covariance widened to the segment jackknife, or the bootstrap)",
+    )
+
+
+def _ljung_box(p) -> str:
+    if isinstance(p, int | float) and 0 <= p < 1e-15:
+        return "< 1e-15"  # the chi-square tail underflows: "0" would read as exact
+    return _g(p, 3)
 
 
 def all_warnings(document: Mapping[str, Any]) -> list[str]:
@@ -147,7 +175,10 @@ def _overlays(document, unit: str) -> list:
             )
             blocks.append(
                 _image(
-                    figure, f"{role} {t['name']}: measured and simulated position, residual below"
+                    figure,
+                    f"{role} {t['name']}: measured and simulated position; below, on its own "
+                    "scale, the residual and (with a posterior) the 90 % band about the "
+                    "simulation",
                 )
             )
     return blocks
@@ -195,8 +226,8 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
             f"burn-in {mcmc['burn_in']} discarded, thinned by {mcmc['thin']}: "
             f"{mcmc['samples']} samples; mean acceptance fraction "
             f"{mcmc['acceptance_fraction']:.2f}; likelihood {mcmc['likelihood']['noise']}; "
-            f"{mcmc['steps_per_autocorrelation_time']:.0f} steps per autocorrelation time "
-            f"(at least 50 wanted)."
+            f"the chain spans {mcmc['steps_per_autocorrelation_time']:.0f} autocorrelation "
+            f"times of its slowest coordinate (at least 50 wanted for reliable estimates)."
         ),
         Table(
             ["parameter", "autocorrelation time [steps]", "effective samples", "prior"],
@@ -218,16 +249,23 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
     reference = [values.get(n, math.nan) for n in shown]
     blocks.append(
         _image(
-            F.corner(samples["samples"][:, : len(shown)], shown, reference=reference),
+            F.corner(
+                samples["samples"][:, : len(shown)],
+                _labels(shown, samples, document),
+                reference=reference,
+            ),
             "posterior corner plot (orange: least-squares values; dotted: 5 and 95 % quantiles)",
         )
     )
     blocks.append(
         _image(
             F.trace_plot(
-                samples["trace"], samples["trace_steps"], names, burn=int(mcmc["burn_in"])
+                samples["trace"],
+                samples["trace_steps"],
+                _labels(names, samples, document),
+                burn=int(mcmc["burn_in"]),
             ),
-            "trace plots",
+            "trace plots: every walker's path per parameter (SI units)",
         )
     )
     unit = "m" if document.get("joint") == "prismatic" else "rad"
@@ -240,6 +278,22 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
             )
         )
     return blocks
+
+
+def _labels(names, samples, document) -> list[str]:
+    """ "name [unit]" for the axes: the samples file's units, else MODEL.json's."""
+    units = {}
+    if "units" in samples:
+        all_names = [str(n) for n in samples["names"]]
+        units = dict(zip(all_names, [str(u) for u in samples["units"]], strict=False))
+    position = "m" if document.get("joint") == "prismatic" else "rad"
+    out = []
+    for n in names:
+        unit = units.get(n) or document["parameters"].get(n, {}).get("unit")
+        if unit is None and n.startswith("noise_std."):
+            unit = position
+        out.append(f"{n} [{unit}]" if unit else n)
+    return out
 
 
 def _prior_text(spec) -> str:
@@ -282,7 +336,14 @@ def model_report(
     )
     sections = [
         Section(
-            "Summary", [Paragraph(intro + "."), summary_table(document), _metrics_table(document)]
+            "Summary",
+            [
+                Paragraph(intro + "; " + document["adequacy"]["verdict"] + ".")
+                if document.get("adequacy", {}).get("verdict")
+                else Paragraph(intro + "."),
+                summary_table(document),
+                _metrics_table(document),
+            ],
         )
     ]
     warnings = all_warnings(document)
@@ -317,31 +378,106 @@ def model_report(
     return render(title or "diffsim model report", sections, subtitle=intro)
 
 
+# What the baseline is, by where tune took it from ("baseline_source" in GAINS.json).
+_BASELINE = {
+    "model": "baseline: the gains of the controller in MODEL.json, which tuning started from",
+    "default": "baseline: tune's default start, which tuning started from (track: K_p at half "
+    "the passive limit 2b/T, no damping or feed-forward; impedance: the target stiffness "
+    "and damping set directly as gains)",
+}
+# Performance terms that repeat another one when nothing is penalised (tune._objectives).
+_SAME_AS = {"cost": ("rmse", "impedance_error"), "objective": ("cost",)}
+
+
+def _performance_unit(name: str, u) -> str:
+    return {
+        "rmse": u.angle,
+        "max_error": u.angle,
+        "cost": "",
+        "objective": "",
+        "peak_torque": u.torque,
+        "peak_velocity": f"{u.angle}/s",
+        "impedance_error": "1 (relative)",
+        "penalty": "excess over the limits (0: within)",
+    }.get(name, "")
+
+
+def _performance_rows(tuned: Mapping, baseline: Mapping, u) -> list[list[str]]:
+    rows = []
+    for name, value in tuned.items():
+        if not isinstance(value, int | float):
+            continue
+        twins = [t for t in _SAME_AS.get(name, ()) if t in tuned]
+        if any(tuned[t] == value and baseline.get(t) == baseline.get(name) for t in twins):
+            continue  # equal to the row it repeats (no penalty): shown once
+        rows.append(
+            [name.replace("_", " "), _g(value), _g(baseline.get(name)), _performance_unit(name, u)]
+        )
+    return rows
+
+
+def _constraint_rows(constraints: Mapping) -> list[list[str]]:
+    rows = []
+    for name, c in constraints.items():
+        if not isinstance(c, Mapping):
+            rows.append([name.replace("_", " "), str(c), "", "", ""])
+            continue
+        details = []
+        if c.get("required_margin") is not None:
+            details.append(f"required {_g(c['required_margin'])}")
+        if c.get("gain_margin_db") is not None:
+            details.append(f"gain margin {_g(c['gain_margin_db'], 3)} dB")
+        if c.get("phase_margin_deg") is not None:
+            details.append(f"phase margin {_g(c['phase_margin_deg'], 3)} deg")
+        ok = c.get("ok")
+        rows.append(
+            [
+                name.replace("_", " "),
+                _g(c.get("margin")),
+                c.get("unit", ""),
+                "-" if ok is None else ("yes" if ok else "NO"),
+                ", ".join(details),
+            ]
+        )
+    return rows
+
+
 def gains_section(gains: Mapping[str, Any], document: Mapping[str, Any] | None = None) -> Section:
-    """The gains of a GAINS.json: a table, the margins, and the passive and stable regions on
-    the plant of the MODEL.json `document` (where the gains and the model have the terms)."""
+    """The gains of a GAINS.json: tuned beside the baseline, the constraints and the task's
+    performance as tables with units, and the passive and stable regions on the plant of the
+    MODEL.json `document` (where the gains and the model have the terms)."""
+    from diffsim._units import impedance_units
+
+    joint = (document or {}).get("joint", "rotary")
+    u = impedance_units(joint)
+    baseline = gains.get("baseline", {})
     rows = [
-        [
-            n,
-            _g(g.get("value")),
-            g.get("unit", ""),
-            _g(gains.get("baseline", {}).get(n, {}).get("value")),
-        ]
+        [n, _g(g.get("value")), _g(baseline.get(n, {}).get("value")), g.get("unit", "")]
         for n, g in gains.get("gains", {}).items()
     ]
-    blocks: list = [Table(["gain", "tuned", "unit", "baseline"], rows, caption="gains")]
-    for key in ("constraints", "performance", "baseline_performance"):
-        value = gains.get(key)
-        if isinstance(value, Mapping) and value:
-            blocks.append(
-                Table(
-                    [key.replace("_", " "), "value"],
-                    [
-                        [k, _g(v) if isinstance(v, int | float) else str(v)]
-                        for k, v in value.items()
-                    ],
-                )
+    source = _BASELINE.get(gains.get("baseline_source"), "baseline: the gains tuning started from")
+    blocks: list = [Table(["gain", "tuned", "baseline", "unit"], rows, caption=source)]
+    constraints = gains.get("constraints")
+    if isinstance(constraints, Mapping) and constraints:
+        blocks.append(
+            Table(
+                ["constraint", "margin", "unit", "holds", "detail"],
+                _constraint_rows(constraints),
+                caption="constraints on the tuned gains: a margin >= 0 holds (passivity: "
+                "b - K_p (T/2 + T_d) - |K_d|; stability: 1 - |z|max of the loop coupled to "
+                "each human stiffness K_h; bounds: distance to the gain's box)",
             )
+        )
+    performance = gains.get("performance")
+    if isinstance(performance, Mapping) and performance:
+        blocks.append(
+            Table(
+                ["performance", "tuned", "baseline", "unit"],
+                _performance_rows(performance, gains.get("baseline_performance") or {}, u),
+                caption="the task simulated with each set of gains (objective = cost + "
+                "penalty; rows equal to another are shown once)",
+            )
+        )
     figure = _regions(gains, document) if document is not None else None
     if figure is not None:
         blocks.append(_image(figure, "passive and stable gain regions, the gains marked"))
@@ -373,4 +509,4 @@ def _regions(gains: Mapping[str, Any], document: Mapping[str, Any]):
 
     kp = gains["gains"]["kp"]["value"]
     kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
-    return regions_figure(loop, kp=kp, kd=kd)
+    return regions_figure(loop, kp=kp, kd=kd, joint=document.get("joint", "rotary"))
