@@ -46,10 +46,13 @@ def test_a_binding_torque_limit_holds_in_a_fresh_simulation_with_the_margins():
     assert result.status == "feasible" and result.binding is None
     peak = float(jnp.max(jnp.abs(_fresh(joint, task, result.gains).command)))
     assert peak <= 3.0
-    # Better than holding still (the phase margin at K_h = 100 N m/rad caps K_p hard).
-    assert result.performance["rmse"] < float(
-        np.sqrt(np.mean(np.asarray(reference.reference) ** 2))
-    )
+    # Not the no-gain corner (where inflated multipliers once made a stationary point of
+    # residual 0): well better than holding still, which the phase margin at K_h = 100
+    # N m/rad and the 3 N m limit leave as the only bound on how bad it may be.
+    still = float(np.sqrt(np.mean(np.asarray(reference.reference) ** 2)))
+    assert result.gains["kp"] > 1.0
+    assert result.performance["rmse"] < 0.6 * still
+    assert result.optimiser["complementarity"] >= 0
     # The clinician's margins, recomputed here from the crossovers for every K_h.
     loop = tune.SampledLoop.from_joint(joint, PERIOD)
     for kh in tune.HUMAN_STIFFNESS:
@@ -136,3 +139,20 @@ def test_simulate_and_tune_walk_the_same_knee(tmp_path):
     for mapping in (_walking_joints, lambda m, _: leg_joints(m)):
         with pytest.raises(diffsim.InputError, match="lugre"):
             mapping(lugre, None)
+
+
+def test_a_joint_that_never_moves_is_a_plateau_not_a_minimum():
+    # Breakaway friction above any passive command (K_p <= b / (T/2) = 750 N m/rad on a
+    # 5 mrad reference: at most 3.75 N m < 5 N m): the joint sticks, the objective does not
+    # change with the gains at all, and the projected-gradient residual is exactly 0. That
+    # is reported as a plateau, never as convergence.
+    joint = diffsim.Joint(
+        inertia=0.0696, damping=0.4169, coulomb=5.0, static=5.0, friction="stribeck"
+    )
+    reference = tune.default_reference(RATE, duration=0.2, amplitude=0.005)
+    task = tune.Task(reference, "track", substeps=2)
+    result = tune.tune(joint, task, solver=tune.Solver(maxiter=3))
+    assert result.performance["peak_velocity"] == 0.0
+    assert result.optimiser["converged"] is False
+    assert result.optimiser["stop"].startswith("flat")
+    assert any("not converged (flat" in w for w in result.warnings)

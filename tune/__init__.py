@@ -23,6 +23,7 @@ _EXPORTS = {
     "impedance_chirp": "._objectives",
     "rendered_impedance": "._objectives",
     "OBJECTIVE_NAMES": "._objectives",
+    "Progress": "._solver",
     "SampledLoop": "._loop",
     "StabilityRequirement": "._loop",
     "HUMAN_STIFFNESS": "._options",

@@ -251,6 +251,13 @@ def tune(
             + ", ".join(f"{n} {v:.4g}" for n, v in gains_of(outcome.start).items())
             + ")"
         )
+    need = _tracking_torque(joint, task)
+    if need is not None and need > task.torque_limit:
+        warnings.append(
+            f"tracking the reference exactly takes a peak of {need:.3g} N m from inertia and "
+            f"viscous damping alone (I |q''_ref + (b/I) q'_ref|), above the torque limit "
+            f"{task.torque_limit:g}: no gains within the limit track it closely"
+        )
     if _feasible(base) and _objective(base) < _objective(report):
         warnings.append(
             "the baseline meets every constraint and has the lower objective: kept as the "
@@ -301,6 +308,18 @@ def tune(
         warnings=tuple(warnings),
         traces=traces(joint, task, structure, start, tuned),
     )
+
+
+def _tracking_torque(joint, task: O.Task) -> float | None:
+    """max |I q''_ref + b q'_ref| [N m] of a track task's reference (finite differences);
+    None for other tasks."""
+    if task.kind != "track":
+        return None
+    period = task.inputs.sample_period
+    q = np.asarray(task.inputs.reference, dtype=float)
+    v = np.gradient(q, period)
+    a = np.gradient(v, period)
+    return float(np.max(np.abs(float(joint.total_inertia) * a + float(joint.total_damping) * v)))
 
 
 def _rank(report) -> tuple[int, float]:

@@ -67,6 +67,7 @@ class Carry(NamedTuple):
     best_objective: Float[Array, ""]
     origin: Float[Array, " n"]  # where the iterates began
     objective: Float[Array, ""]  # f at the last update (for progress reports)
+    value: Float[Array, ""]  # L(x) under the multipliers in force (the monotone guard)
     done: Float[Array, ""]  # a KKT point at an update
 
 
@@ -96,10 +97,14 @@ class Outcome(NamedTuple):
     resumed_from: int
 
 
+def _augmented(f, g, multipliers, mu):
+    shifted = jnp.maximum(multipliers + mu * g, 0.0)
+    return f + jnp.sum(shifted**2 - multipliers**2) / (2 * mu)
+
+
 def _lagrangian_and_terms(x, multipliers, mu, problem: Problem, static: Static):
     f, g = terms(x, problem, static)
-    shifted = jnp.maximum(multipliers + mu * g, 0.0)
-    return f + jnp.sum(shifted**2 - multipliers**2) / (2 * mu), (f, g)
+    return _augmented(f, g, multipliers, mu), (f, g)
 
 
 def _lagrangian(x, multipliers, mu, problem: Problem, static: Static):
@@ -158,12 +163,23 @@ def _start(x0, problem: Problem, static: Static, tol: float, m: int) -> Carry:
     v = _violation(g)
     zero = jnp.zeros((), int)
     best_f = jnp.where(v <= FEASIBILITY, f, jnp.inf)
-    return Carry(x0, state, lam, mu, v, zero, zero, x0, v, best_f, x0, f, jnp.asarray(False))
+    value = _augmented(f, g, lam, mu)
+    return Carry(x0, state, lam, mu, v, zero, zero, x0, v, best_f, x0, f, value, jnp.asarray(False))
 
 
 def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxiter: int):
     solver = _solver(problem, static, tol)
     x, state = solver.update(carry.x, carry.state, None, carry.multipliers, carry.mu)
+    # Monotone: jaxopt takes a step whose line search ran out, and FISTA's momentum may
+    # carry the iterate past a ridge (onto the no-gain plateau, say). A step that raises L is
+    # refused: back to x, momentum dropped, a tenth of the step.
+    value = _lagrangian(x, carry.multipliers, carry.mu, problem, static)
+    accept = value <= carry.value
+    retry = solver.init_state(carry.x, None, carry.multipliers, carry.mu)
+    retry = retry._replace(iter_num=state.iter_num, stepsize=0.1 * state.stepsize)
+    x = jnp.where(accept, x, carry.x)
+    state = jax.tree.map(lambda a, b: jnp.where(accept, a, b), state, retry)
+    value = jnp.where(accept, value, carry.value)
     inner = carry.inner + 1
     due = (state.error <= tol) | (inner >= inner_maxiter)
 
@@ -179,6 +195,7 @@ def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxi
             (jnp.linalg.norm(moved - x) <= tol)
             & (v <= FEASIBILITY)
             & (_complementarity(g, carry.multipliers, carry.mu) <= tol)
+            & jnp.any(grad != 0)  # a plateau (see `solve`) is no KKT point
         )
         lam = jnp.clip(carry.multipliers + carry.mu * g, 0.0, LAMBDA_MAX)
         slow = v > jnp.maximum(0.25 * carry.violation, 0.0)
@@ -189,7 +206,7 @@ def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxi
             feasible, f < carry.best_objective, ~have_feasible & (v < carry.best_violation)
         )
         # A new Lagrangian: restart FISTA's momentum (not at the final point).
-        fresh = solver.init_state(x, None, lam, mu)
+        fresh = solver.init_state(x, None, lam, mu)._replace(stepsize=state.stepsize)
         new_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, fresh)
         new_state = new_state._replace(iter_num=state.iter_num)
         return Carry(
@@ -205,11 +222,12 @@ def _step(carry: Carry, problem: Problem, static: Static, tol: float, inner_maxi
             jnp.where(better & feasible, f, carry.best_objective),
             carry.origin,
             f,
+            jnp.where(done, value, _augmented(f, g, lam, mu)),
             done,
         )
 
     def keep(_):
-        return carry._replace(x=x, state=state, inner=inner)
+        return carry._replace(x=x, state=state, inner=inner, value=value)
 
     return jax.lax.cond(due, update, keep, None)
 
@@ -224,13 +242,14 @@ def _advance(carry: Carry, until, problem: Problem, static: Static, tol, inner_m
 
 @functools.partial(jax.jit, static_argnames="static")
 def _final(carry: Carry, problem: Problem, static: Static):
-    """(residual of L at x with the multipliers in force, complementarity, g(x))."""
+    """(residual of L at x with the multipliers in force, complementarity, g(x), |grad f|)."""
     grad, (_, g) = jax.grad(_lagrangian_and_terms, has_aux=True)(
         carry.x, carry.multipliers, carry.mu, problem, static
     )
     moved = project_halfspace_box(carry.x - grad, problem.a, problem.c, *problem.bounds)
     complementarity = _complementarity(g, carry.multipliers, carry.mu)
-    return jnp.linalg.norm(moved - carry.x), complementarity, g
+    slope = jnp.linalg.norm(jax.grad(lambda x: terms(x, problem, static)[0])(carry.x))
+    return jnp.linalg.norm(moved - carry.x), complementarity, g, slope
 
 
 def solve(
@@ -276,12 +295,20 @@ def solve(
             write_checkpoint(options.checkpoint, carry, key)
             note = f"checkpoint: iteration {reached} of {options.maxiter} -> {options.checkpoint}"
         say(carry, note)
-    residual, complementarity, g = (np.asarray(v) for v in _final(carry, problem, static))
+    residual, complementarity, g, slope = (np.asarray(v) for v in _final(carry, problem, static))
     violation = float(np.max(g, initial=-np.inf))
-    converged = bool(carry.done) or (
+    # An objective that does not change at all with the gains (the joint sticks: every
+    # command stays below the breakaway friction) is a plateau, not a minimum.
+    flat = float(slope) == 0.0
+    converged = not flat and (
         float(residual) <= tol and violation <= FEASIBILITY and float(complementarity) <= tol
     )
-    if converged:
+    if flat:
+        stop = (
+            "flat: the objective does not change with the gains here (a joint that does not "
+            "move, its command below the breakaway friction?)"
+        )
+    elif converged:
         stop = (
             "converged: a KKT point (feasible, complementary, projected-gradient residual "
             "below tol)"
