@@ -58,7 +58,13 @@ def test_tune_with_a_posterior_writes_gains(model, tmp_path, capsys):
     kp, kd = doc["gains"]["kp"]["value"], doc["gains"]["kd"]["value"]
     assert kp * PERIOD / 2 + kd <= B - 0.02
     assert doc["robust"]["samples"] == 64 and doc["robust"]["fractions"]["passivity"] >= 0.99
-    assert doc["performance"]["mean_objective"] < doc["baseline_performance"]["mean_objective"]
+    # Better than the baseline, or a warning saying why not (the model's K_p = 300 N m/rad
+    # misses the 30 deg phase margin against K_h = 100 N m/rad on most samples).
+    tuned, base = doc["performance"]["mean_objective"], doc["baseline_performance"]["mean_objective"]
+    if tuned >= base:
+        why = [w for w in doc["warnings"] if "above the baseline's" in w]
+        assert why and "the baseline violates" in why[0], doc["warnings"]
+        assert any(not c["ok"] for c in doc["baseline_constraints"].values())
     assert len(doc["traces"]["position_tuned"]) == len(doc["traces"]["time"])
     # Bad posterior: InputError naming the parameter and the sample; no output written.
     bad = tmp_path / "BAD.npz"

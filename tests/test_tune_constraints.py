@@ -30,9 +30,9 @@ def test_turning_the_loop_by_its_phase_margin_puts_a_pole_on_the_unit_circle(kp,
     assert below < 1 < above, (pm, below, above)
 
 
-def _fresh(joint, task, gains):
+def _fresh(joint, task, gains, substeps):
     controller = tune.build_controller("pd", {k: jnp.asarray(v) for k, v in gains.items()})
-    return diffsim.simulate(joint, controller, task.inputs, substeps=4)
+    return diffsim.simulate(joint, controller, task.inputs, substeps=substeps)
 
 
 def test_a_binding_torque_limit_holds_in_a_fresh_simulation_with_the_margins():
@@ -44,8 +44,12 @@ def test_a_binding_torque_limit_holds_in_a_fresh_simulation_with_the_margins():
     baseline_peak = result.baseline_performance["peak_torque"]
     assert baseline_peak > 3.0  # the start violates the limit: the constraint has work to do
     assert result.status == "feasible" and result.binding is None
-    peak = float(jnp.max(jnp.abs(_fresh(joint, task, result.gains).command)))
+    # The limit holds in the task's own discretisation by construction; twice the substeps
+    # moves the peak by the integrator's error only (about 0.1 % here).
+    peak = float(jnp.max(jnp.abs(_fresh(joint, task, result.gains, task.substeps).command)))
     assert peak <= 3.0
+    finer = float(jnp.max(jnp.abs(_fresh(joint, task, result.gains, 2 * task.substeps).command)))
+    assert finer <= 3.0 * (1 + 2e-3)
     # Not the no-gain corner (where inflated multipliers once made a stationary point of
     # residual 0): well better than holding still, which the phase margin at K_h = 100
     # N m/rad and the 3 N m limit leave as the only bound on how bad it may be.
