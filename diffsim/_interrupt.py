@@ -1,12 +1,12 @@
-"""Ctrl-C held until a loop reaches a point where stopping is clean.
+"""Ctrl-C and SIGTERM held until a loop reaches a point where stopping is clean.
 
-A Ctrl-C raises KeyboardInterrupt wherever Python happens to be: inside emcee's call of the
-log-posterior, emcee's bare `except:` prints "Exception while calling your likelihood
-function", every walker's parameters and a traceback before passing it on. Inside
-`deferred_interrupt()` the first Ctrl-C only sets a flag; the loop calls `check()` between
-its steps, and the KeyboardInterrupt is raised there, where the loop saves what it has. A
-second Ctrl-C interrupts at once (Python's own handler is back by then), for a loop stuck
-inside one step.
+A Ctrl-C raises KeyboardInterrupt wherever Python happens to be (and the CLI's SIGTERM handler
+raises `Terminated` likewise): inside emcee's call of the log-posterior, emcee's bare `except:`
+prints "Exception while calling your likelihood function", every walker's parameters and a
+traceback before passing it on. Inside `deferred_interrupt()` the first signal only sets a
+flag; the loop calls `check()` between its steps, and the exception is raised there, where the
+loop saves what it has. A second signal interrupts at once (the handler before is back by
+then), for a loop stuck inside one step.
 """
 
 from __future__ import annotations
@@ -17,36 +17,63 @@ import threading
 from collections.abc import Iterator
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a job scheduler's stop, `kill`): handled where Ctrl-C is, so a long run
+    writes its checkpoint and says how to resume, then exits 143."""
+
+
 class DeferredInterrupt:
-    """Whether a Ctrl-C came; `check()` raises KeyboardInterrupt if one did."""
+    """Which signal came, if any; `check()` raises its exception."""
 
     def __init__(self):
-        self.requested = False
+        self.pending: type[KeyboardInterrupt] | None = None
 
     def check(self) -> None:
-        if self.requested:
-            self.requested = False
-            raise KeyboardInterrupt
+        if self.pending is not None:
+            pending, self.pending = self.pending, None
+            raise pending
+
+
+def _raises_terminated(handler) -> bool:
+    return getattr(handler, "raises", None) is Terminated
 
 
 @contextlib.contextmanager
 def deferred_interrupt() -> Iterator[DeferredInterrupt]:
-    """Hold the first SIGINT until `check()`; outside the main thread, or where SIGINT is not
-    Python's default handler (an embedding program's own), nothing changes."""
+    """Hold the first SIGINT (Python's default handler) or SIGTERM (the CLI's handler, which
+    raises `Terminated`) until `check()`; outside the main thread, or where a signal has an
+    embedding program's own handler, nothing changes for that signal."""
     state = DeferredInterrupt()
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
+    if threading.current_thread() is not threading.main_thread():
         yield state
         return
+    held = {}
+    for signum, exception, ours in (
+        (
+            signal.SIGINT,
+            KeyboardInterrupt,
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler,
+        ),
+        (signal.SIGTERM, Terminated, _raises_terminated(signal.getsignal(signal.SIGTERM))),
+    ):
+        if ours:
+            held[signum] = signal.getsignal(signum)
 
-    def hold(signum, frame):
-        state.requested = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second one is at once
+            def hold(signum, frame, exception=exception):
+                state.pending = state.pending or exception
+                signal.signal(signum, held[signum])  # a second one is at once
 
-    signal.signal(signal.SIGINT, hold)
+            signal.signal(signum, hold)
     try:
         yield state
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for signum, before in held.items():
+            signal.signal(signum, before)
+
+
+def raise_terminated(signum, frame):
+    """The CLI's SIGTERM handler."""
+    raise Terminated
+
+
+raise_terminated.raises = Terminated

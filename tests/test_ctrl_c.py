@@ -58,6 +58,34 @@ def test_sigint_inside_the_likelihood_stops_after_the_step_quietly(tmp_path, cap
     np.testing.assert_array_equal(resumed.chain, whole.chain)
 
 
+def test_sigterm_inside_the_likelihood_is_held_like_ctrl_c(tmp_path, capfd):
+    """The CLI's SIGTERM handler raises Terminated; inside the chain it waits for the step's
+    end as a Ctrl-C does, so emcee prints nothing, and the type (exit 143) survives."""
+    from diffsim._interrupt import Terminated, raise_terminated
+
+    calls = {"n": 0}
+
+    def signalled(thetas):
+        calls["n"] += 1
+        if calls["n"] == 41:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return _gaussian(thetas)
+
+    before = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        with pytest.raises(Terminated, match=r"^\d+ steps saved to .*ckpt\.npz$"):
+            _mcmc.run_chain(
+                signalled, _start(), names=["a", "b"], steps=300, seed=5,
+                checkpoint=tmp_path / "ckpt.npz",
+            )  # fmt: skip
+        assert signal.getsignal(signal.SIGTERM) is raise_terminated
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    out, err = capfd.readouterr()
+    assert "Exception while calling your likelihood" not in out + err
+    assert "Traceback" not in out + err
+
+
 def test_progress_reports_steps_target_acceptance_and_tau():
     seen = []
     _mcmc.run_chain(_gaussian, _start(), names=["a", "b"], steps=120, seed=1, progress=seen.append)

@@ -18,6 +18,8 @@ import signal
 import sys
 import warnings
 
+from .._interrupt import Terminated, raise_terminated
+
 GROUP = "diffsim.commands"
 
 # The core's subcommands: name -> module.
@@ -129,19 +131,11 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, terminate)
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (a job scheduler's stop, `kill`): handled where Ctrl-C is, so a long run
-    writes its checkpoint and says how to resume, then exits 143."""
-
-
 def _on_sigterm():
     """Raise `Terminated` on SIGTERM; the handler it replaced (None off the main thread)."""
 
-    def handler(signum, frame):
-        raise Terminated
-
     try:
-        return signal.signal(signal.SIGTERM, handler)
+        return signal.signal(signal.SIGTERM, raise_terminated)
     except ValueError:  # not the main thread: leave signals alone
         return None
 
