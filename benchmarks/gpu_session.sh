@@ -11,17 +11,32 @@ printf 'Metadata-Version: 2.1\nName: diffsim\nVersion: 0.1.0\n' > $d/METADATA
 printf '[diffsim.commands]\nidentify = identify._cli\nreport = tune.report._cli\npassivity = tune._cli.passivity\ntune = tune._cli.tune\n' > $d/entry_points.txt
 export PYTHONPATH=$PWD:/tmp/site
 nvidia-smi -L; nproc; python3 -c 'import jax; print(jax.__version__, jax.devices())'
+PART=${PART:-all}  # kernels | mcmc | tune | all: one device call may not hold them all
+T=/tmp/w; mkdir -p $T
 K="--batches 100000,1000000 --substeps 10 --unroll 8 --mjx-batches="
+if [ $PART = all ] || [ $PART = kernels ]; then
 python3 benchmarks/gpu.py $K 2>&1 | tee $OUT/k_after.txt
 
 python3 benchmarks/gpu_plain_proximal.py $K 2>&1 | tee $OUT/k_plain.txt
-T=/tmp/w; mkdir -p $T
+fi
+if [ $PART = all ] || [ $PART = mcmc ]; then
 for W in 16 512; do
   for P in cuda cpu; do
     S=$( [ $W = 16 ] && echo 400 || echo 200 )
-    /usr/bin/time -f "mcmc walkers $W steps $S on $P: %e s wall %U user" env JAX_PLATFORMS=$P \
+    /usr/bin/time -f "mcmc walkers $W steps $S on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout 150 \
       python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers $W --steps $S \
       --seed 0 -o $T/m_${P}_$W.json --force --no-compilation-cache > $OUT/mcmc_${P}_$W.txt 2>&1
     tail -1 $OUT/mcmc_${P}_$W.txt; grep -i -E "sampl|step|walker" $OUT/mcmc_${P}_$W.txt | tail -3
   done
 done
+fi
+# Robust tuning over the posterior samples: GPU against the same machine's CPU.
+if [ $PART = all ] || [ $PART = tune ]; then
+[ -f $T/m_cuda_16.json ] || JAX_PLATFORMS=cuda python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers 16 --steps 400 --seed 0 -o $T/m_cuda_16.json --force > /dev/null 2>&1
+for P in cuda cpu; do
+  /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout 200 \
+    python3 -m diffsim tune $T/m_cuda_16.json --rate 1000 --task track --reference recordings/emps.mcap \
+    --posterior $T/m_cuda_16.posterior.npz --maxiter 3 -o $T/g_$P.json --force > $OUT/tune_$P.txt 2>&1
+  tail -3 $OUT/tune_$P.txt
+done
+fi
