@@ -40,7 +40,9 @@ def test_resumed_tuning_equals_an_uninterrupted_run(tmp_path):
     # Cutting the loop every 3 iterations changes no bit of the iterates.
     assert cut.gains == whole.gains and cut.optimiser == whole.optimiser
     first = _tune(maxiter=7, checkpoint=path, checkpoint_every=3)
-    assert first.optimiser["iterations"] == 7 and first.gains != whole.gains
+    # (The gains may agree: both runs can return their best feasible point, the start.)
+    assert first.optimiser["iterations"] == 7
+    assert first.optimiser["residual"] != whole.optimiser["residual"]
     resumed = _tune(maxiter=12, checkpoint=path, checkpoint_every=3, resume=True)
     assert resumed.optimiser["resumed_from_iteration"] == 7
     assert resumed.gains == whole.gains

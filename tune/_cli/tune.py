@@ -216,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
         )
         if args.allow_infeasible:
             write_json(args.output, document, force=args.force)
+        if not args.keep_checkpoint:  # finished, feasible or not: nothing left to resume
+            checkpoint.unlink(missing_ok=True)
         print(
             f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
             f"violation found: {name} misses by {-margin:.4g} ({_unit(result, name)}); {written}",
