@@ -43,7 +43,7 @@ import _numpy_reference  # noqa: E402
 import diffsim  # noqa: E402
 import identify  # noqa: E402
 from identify.bayes import _mcmc  # noqa: E402
-from identify.bayes._posterior import prepare  # noqa: E402
+from identify.bayes._start import prepare  # noqa: E402
 
 TRUTH = {"inertia": 0.05, "damping": 0.2, "coulomb": 0.1, "gravity": 0.5}
 

@@ -81,7 +81,7 @@ def test_nothing_non_finite_is_written(tmp_path):
     ],
 )
 def test_priors_are_refused_when_read_before_any_fit(text, fragment, tmp_path):
-    from identify.bayes._posterior import mcmc_request
+    from identify.bayes._request import mcmc_request
 
     priors = tmp_path / "priors.toml"
     priors.write_text(text)

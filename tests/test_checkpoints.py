@@ -111,7 +111,7 @@ def test_a_corrupt_checkpoint_is_an_input_error(change, fragment, tmp_path):
 
 
 def test_a_fresh_run_never_replaces_a_checkpoint_without_force(tmp_path):
-    from identify.bayes._posterior import mcmc_request
+    from identify.bayes._request import mcmc_request
 
     out = tmp_path / "m.json"
     (tmp_path / "m.mcmc-checkpoint.npz").write_bytes(b"700 steps of work")
@@ -123,7 +123,7 @@ def test_a_fresh_run_never_replaces_a_checkpoint_without_force(tmp_path):
 def test_resume_completes_a_half_written_set(tmp_path):
     """Samples renamed, MODEL.json not (a kill between the renames): --resume redoes them; a
     complete set (MODEL.json there) still needs --force."""
-    from identify.bayes._posterior import mcmc_request
+    from identify.bayes._request import mcmc_request
 
     out = tmp_path / "m.json"
     (tmp_path / "m.mcmc-checkpoint.npz").write_bytes(b"chain")

@@ -213,9 +213,9 @@ def test_a_write_removes_what_a_killed_writer_left_but_not_a_live_one(tmp_path):
 
 
 def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch):
-    from identify.bayes import _posterior
+    from identify.bayes import _start
 
-    monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
+    monkeypatch.setattr(_start, "laplace", lambda posterior, theta: np.eye(theta.size))
     calls = []
 
     def log_prob(ensemble):  # zero posterior (a prior's edge) for a first coordinate above 0.5
@@ -223,7 +223,7 @@ def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch
         return np.where(ensemble[:, 0] > 0.5, -np.inf, -0.5 * np.sum(ensemble**2, axis=1))
 
     rng = np.random.default_rng(0)
-    ensemble = _posterior._initial_ensemble(None, np.zeros(3), 64, rng, log_prob)
+    ensemble = _start._initial_ensemble(None, np.zeros(3), 64, rng, log_prob)
     assert np.all(ensemble[:, 0] <= 0.5)
     first = calls[0]
     kept = first[:, 0] <= 0.5
@@ -232,12 +232,12 @@ def test_walkers_started_where_the_posterior_is_zero_are_drawn_again(monkeypatch
 
 
 def test_walkers_that_cannot_start_anywhere_stop_the_run_with_a_clear_error(monkeypatch):
-    from identify.bayes import _posterior
+    from identify.bayes import _start
 
-    monkeypatch.setattr(_posterior, "laplace", lambda posterior, theta: np.eye(theta.size))
+    monkeypatch.setattr(_start, "laplace", lambda posterior, theta: np.eye(theta.size))
     nowhere = lambda ensemble: np.full(len(ensemble), -np.inf)  # noqa: E731
     with pytest.raises(InputError, match="posterior is zero about the least-squares optimum"):
-        _posterior._initial_ensemble(None, np.zeros(2), 8, np.random.default_rng(0), nowhere)
+        _start._initial_ensemble(None, np.zeros(2), 8, np.random.default_rng(0), nowhere)
 
 
 def test_a_fit_stopped_by_its_iteration_limit_says_so_with_its_status():

@@ -19,6 +19,7 @@ from identify.bayes._log_posterior import (
     batch_function,
     log_posterior,
 )
+from identify.bayes._options import SamplerOptions
 from identify.bayes._priors import Likelihood, PriorSpec, prior
 
 from ._monte_carlo import coverage_bounds, mean_tolerance, median_tolerance, std_tolerance
@@ -316,11 +317,7 @@ def coverage(seeds, steps=1500):
         post = sample_problem(
             FitProblem(param, (problem,), layout, x),
             trial_names=("swing",),
-            steps=steps,
-            seed=seed,
-            walkers=16,
-            predictive_draws=16,
-            say=lambda m: None,
+            options=SamplerOptions(walkers=16, steps=steps, seed=seed, predictive_draws=16),
         )
         q = np.quantile(post.samples, (0.05, 0.95), axis=0)
         inside += [bool(q[0, i] <= truth[n] <= q[1, i]) for i, n in enumerate(post.names)]
@@ -349,22 +346,32 @@ def test_credible_intervals_are_calibrated_60_seeds():
 
 
 def test_mcmc_options_are_checked_before_any_work(tmp_path):
-    from identify.bayes._posterior import mcmc_request
+    from diffsim._cli._parse import parse_steps
+    from identify.bayes._request import mcmc_request
 
     out = tmp_path / "model.json"
-    assert mcmc_request(out, steps="auto").steps == "auto"
-    request = mcmc_request(out, steps=" 300 ")
-    assert request.steps == 300
+    assert parse_steps("auto") == "auto" and parse_steps(" 300 ") == 300
+    with pytest.raises(InputError, match="steps .many.") as e:
+        parse_steps("many")
+    assert e.value.parameters == ("steps",)
+    request = mcmc_request(out, options=SamplerOptions(steps=300))
+    assert request.options.steps == 300 and SamplerOptions(steps="auto").steps == "auto"
     assert request.samples == tmp_path / "model.posterior.npz"
     assert request.checkpoint == tmp_path / "model.mcmc-checkpoint.npz"
     for bad, match in (
-        ({"steps": "many"}, "steps .many."),
-        ({"steps": "0"}, "at least 1"),
+        ({"steps": 0}, "at least 1"),
+        ({"steps": "many"}, "steps 'many'"),
         ({"walkers": 7}, "walkers 7"),
-        ({"resume": True}, "no checkpoint"),
+        ({"seed": -1}, "seed -1"),
+        ({"thin": 0}, "thin 0"),
+        ({"nuisance": "drop"}, "nuisance 'drop'"),
+        ({"moves": "walk"}, "moves 'walk'"),
     ):
-        with pytest.raises(InputError, match=match):
-            mcmc_request(out, **bad)
+        with pytest.raises(InputError, match=match) as e:
+            SamplerOptions(**bad)
+        assert e.value.parameters == tuple(bad)  # the CLI shows it as the flag
+    with pytest.raises(InputError, match="no checkpoint"):
+        mcmc_request(out, resume=True)
     (tmp_path / "p.toml").write_text("[inertia]\ndistribution = 'beta'\n")
     with pytest.raises(InputError, match="beta"):
         mcmc_request(out, priors=tmp_path / "p.toml")
@@ -374,16 +381,40 @@ def test_mcmc_options_are_checked_before_any_work(tmp_path):
     assert mcmc_request(out, force=True).force
 
 
+def test_sampler_thins_as_asked_and_prints_nothing(tmp_path, capsys):
+    """`SamplerOptions.thin` keeps every thin-th step after the burn-in (the chain's own
+    thinning otherwise); with a checkpoint written twice and no `say`, nothing is printed."""
+    from identify.bayes._log_posterior import FitProblem
+    from identify.bayes._posterior import sample_problem
+
+    param, problem, layout, x, _ = pendulum_problem(0)
+    options = SamplerOptions(walkers=16, steps=200, seed=2, thin=3, predictive_draws=4)
+    post = sample_problem(
+        FitProblem(param, (problem,), layout, x),
+        trial_names=("swing",),
+        options=options,
+        checkpoint=tmp_path / "chain.npz",
+    )
+    assert capsys.readouterr() == ("", "")
+    chain = post.chain
+    assert chain.thin == 3 and chain.steps == 200 and (tmp_path / "chain.npz").exists()
+    kept = chain.chain[chain.burn :: 3].reshape(-1, chain.chain.shape[2])
+    np.testing.assert_array_equal(post.thetas, kept)
+    assert post.samples.shape == (16 * len(range(chain.burn, 200, 3)), len(post.names))
+
+
 def test_held_nuisance_is_the_full_posterior_at_the_optimum():
     """Many short segments: the nuisance is held at least squares, and the log-posterior of
     the rest equals the full one with the nuisance at those values."""
     from identify.bayes._log_posterior import FitProblem
-    from identify.bayes._posterior import prepare
+    from identify.bayes._start import prepare
 
     param, problem, layout, x, _ = pendulum_problem(0)
     fit = FitProblem(param, (problem,), layout, x)
-    full = prepare(fit, trial_names=("swing",), walkers=16)
-    held = prepare(fit, trial_names=("swing",), walkers=16, nuisance="hold")
+    full = prepare(fit, trial_names=("swing",), options=SamplerOptions(walkers=16))
+    held = prepare(
+        fit, trial_names=("swing",), options=SamplerOptions(walkers=16, nuisance="hold")
+    )
     assert full.theta.size == 5 and held.theta.size == 3
     assert not any(c.startswith("nuisance:") for c in held.coordinates)
     thetas = held.initial[:4]
@@ -431,13 +462,14 @@ def test_profiled_nuisance_gives_the_marginal_covariance():
     """z(x) = z* + S (x - x*): the Gauss-Newton covariance of x is the marginal one of the
     joint (x, z) posterior (the Schur complement), not the narrower conditional one."""
     from identify.bayes._log_posterior import laplace
-    from identify.bayes._posterior import prepare
+    from identify.bayes._start import prepare
 
     param, fit = segmented_pendulum()
     k = len(param.free)
-    full = prepare(fit, trial_names=("swing",), walkers=32, nuisance="sample")
-    profiled = prepare(fit, trial_names=("swing",), walkers=32, nuisance="profile")
-    held = prepare(fit, trial_names=("swing",), walkers=32, nuisance="hold")
+    full, profiled, held = (
+        prepare(fit, trial_names=("swing",), options=SamplerOptions(walkers=32, nuisance=n))
+        for n in ("sample", "profile", "hold")
+    )
     assert full.theta.size == k + 8 + 1 and profiled.theta.size == held.theta.size == k + 1
     marginal = laplace(full.posterior, full.theta)[:k, :k]
     np.testing.assert_allclose(
@@ -453,7 +485,7 @@ def test_profiled_nuisance_gives_the_marginal_covariance():
 
 def test_curvature_adjustment_gives_the_robust_covariance():
     from identify.bayes._log_posterior import curvature_adjustment, laplace
-    from identify.bayes._posterior import prepare
+    from identify.bayes._start import prepare
 
     rng = np.random.default_rng(0)
     a, b = (m @ m.T + 0.1 * np.eye(3) for m in rng.standard_normal((2, 3, 3)))
@@ -467,7 +499,8 @@ def test_curvature_adjustment_gives_the_robust_covariance():
 
     param, fit = segmented_pendulum()
     k = len(param.free)
-    plain = prepare(fit, trial_names=("swing",), walkers=32, nuisance="sample")
+    sampled = SamplerOptions(walkers=32, nuisance="sample")
+    plain = prepare(fit, trial_names=("swing",), options=sampled)
     d = param.jacobian(fit.x[:k])
     gauss_newton = laplace(plain.posterior, plain.theta)[:k, :k] * np.outer(d, d)  # physical
     std = np.sqrt(gauss_newton.diagonal())
@@ -475,8 +508,7 @@ def test_curvature_adjustment_gives_the_robust_covariance():
     adjusted = prepare(
         fit,
         trial_names=("swing",),
-        walkers=32,
-        nuisance="sample",
+        options=sampled,
         covariances=(gauss_newton, robust),
     )
     covariance = laplace(adjusted.posterior, adjusted.theta)[:k, :k] * np.outer(d, d)
@@ -532,7 +564,8 @@ def chirp_swing_coverage(seeds, steps=2000):
         fit = identify.identify(
             trials, friction="coulomb", options=identify.FitOptions(segment_duration=0.25)
         ).chosen
-        post = sample_posterior(fit, steps=steps, seed=seed, predictive_draws=8, say=lambda m: 0)
+        options = SamplerOptions(steps=steps, seed=seed, predictive_draws=8)
+        post = sample_posterior(fit, options=options)
         assert post.nuisance == "profiled" and post.adjusted
         q = np.quantile(post.samples, (0.05, 0.95), axis=0)
         for i, n in enumerate(post.names):

@@ -120,12 +120,12 @@ def mismatched_swing():
 
 
 def test_posterior_of_a_mismatched_swing_stays_at_least_squares(mismatched_swing):
+    from identify import SamplerOptions
     from identify.bayes._posterior import sample_posterior
 
     fit = mismatched_swing
-    post = sample_posterior(
-        fit, walkers=16, steps=120, seed=1, nuisance="profile", predictive_draws=4, say=print
-    )
+    options = SamplerOptions(walkers=16, steps=120, seed=1, nuisance="profile", predictive_draws=4)
+    post = sample_posterior(fit, options=options, say=print)
     summary = post.summary()
     for name in ("damping", "coulomb", "gravity"):
         value = fit.values[name]
@@ -140,14 +140,14 @@ def test_continuity_gaps_weighed_at_the_sensor_noise_drift_and_are_caught(mismat
     """The old log-posterior (gaps not divided by the residual scale) leaves the optimum; the
     chain's checks say so instead of reporting it."""
     from identify.bayes import _mcmc
-    from identify.bayes._posterior import prepare
+    from identify import SamplerOptions
     from identify.bayes._posterior_checks import checked
+    from identify.bayes._start import prepare
 
     fit = mismatched_swing
     names = tuple(t["name"] for t in fit.trials)
-    start = prepare(
-        fit.problem, trial_names=names, std=fit.std, walkers=16, seed=1, nuisance="profile"
-    )
+    options = SamplerOptions(walkers=16, seed=1, nuisance="profile")
+    start = prepare(fit.problem, trial_names=names, std=fit.std, options=options)
     old = eqx.tree_at(lambda p: p.gap_scale, start.posterior, jnp.ones_like(start.posterior.noise))
     log_prob = _mcmc.sharded_log_prob(old, 8)
     start = dataclasses.replace(start, posterior=old, log_prob=log_prob)

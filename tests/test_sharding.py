@@ -49,7 +49,8 @@ MCMC_AND_TUNING = textwrap.dedent(
     # -- MCMC walkers: a simulated chirp's log-posterior, 18 walkers (9 a move: padded to 12)
     from identify import FitOptions, identify
     from identify.bayes import _mcmc
-    from identify.bayes._posterior import prepare
+    from identify.bayes._options import SamplerOptions
+    from identify.bayes._start import prepare
     model = ds.parse_model({"version": 1, "joint": "rotary", "friction": "viscous",
         "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
         "sensor": {"resolution": 0.0, "noise_std": 1e-3}})
@@ -58,7 +59,9 @@ MCMC_AND_TUNING = textwrap.dedent(
     fit = identify(
         rec.trials, friction="viscous", options=FitOptions(restarts=False, max_steps=20)
     ).chosen
-    start = prepare(fit.problem, trial_names=("chirp",), std=fit.std, walkers=18, seed=0)
+    start = prepare(
+        fit.problem, trial_names=("chirp",), std=fit.std, options=SamplerOptions(walkers=18)
+    )
     batch = 9
     sharded = _mcmc.sharded_log_prob(start.posterior, batch)
     single = _mcmc.sharded_log_prob(start.posterior, batch, ONE)

@@ -294,7 +294,7 @@ def run_chain(
     max_steps: int = 100_000,
     progress: Callable[[ChainProgress], None] | None = None,
     moves: str = "de",
-    say: Callable[[str], None] = print,
+    say: Callable[[str], None] | None = None,
     problem: str = "",
 ) -> Chain:
     """Sample until the chain holds `steps` steps (all of them, counting a resumed part), or,
@@ -309,11 +309,12 @@ def run_chain(
         progress: called after every step with a `ChainProgress` (steps, target, acceptance,
             tau) for a display; None: a line per checkpoint through `say` instead.
         moves: "de" (differential evolution mixture) or "stretch" (emcee's default).
-        say: where messages go.
+        say: where messages go; None: nowhere (the library prints nothing).
         problem: a digest of the data, model and options (`diffsim._fingerprint`), kept in
             the checkpoint: a resume of another problem is refused.
     """
     started = time.perf_counter()
+    say = say or (lambda message: None)
     walkers, ndim = initial.shape
     auto = steps == "auto"
     if not auto and (not isinstance(steps, int) or steps < 1):
