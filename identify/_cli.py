@@ -241,60 +241,62 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
+    from diffsim._cli._parse import parse_assignments, parse_bounds, parse_steps, parse_window
     from diffsim._cli._rate import check_seed
     from diffsim._cli._text import markup, printable
     from diffsim._files import check_writable, output_set, write_json
-    from identify import FitOptions, identify, result_document
-    from identify._data import parse_window
-    from identify._parameters import check_physical, parse_assignments, parse_bounds
+    from identify import FitOptions, SamplerOptions, identify, result_document
+    from identify._data import check_window
+    from identify._parameters import check_physical
 
     check_writable(args.output, force=args.force)  # before any work
     check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
-        from identify.bayes._posterior import mcmc_request
+        from identify.bayes._request import mcmc_request
 
+        sampler = SamplerOptions(
+            walkers=args.walkers, steps=parse_steps(args.steps), seed=args.seed
+        )
         request = mcmc_request(
             args.output,
-            walkers=args.walkers,
-            steps=args.steps,
-            seed=args.seed,
+            options=sampler,
             priors=args.priors,
             resume=args.resume,
             force=args.force,
         )
-    fix = parse_assignments(args.fix, "--fix")
+    fix = parse_assignments(args.fix, "fix")
     bounds = parse_bounds(args.bounds)
-    start = parse_assignments(args.start, "--start")
-    _flags(lambda: check_physical(fix, bounds))  # before reading any recording
-    options = _flags(lambda: FitOptions(substeps=args.substeps, multistart=args.multistart))
+    start = parse_assignments(args.start, "start")
+    check_physical(fix, bounds)  # before reading any recording
+    options = FitOptions(substeps=args.substeps, multistart=args.multistart)
     window = parse_window(args.window)
+    if window is not None:
+        check_window(*window)
     trials = _trials(args.recordings, args.trial, args.joint)
     validate = _trials(args.validate, None, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
-        result = _flags(
-            lambda: identify(
-                trials,
-                friction=args.friction,
-                fix=fix,
-                bounds=bounds,
-                start=start,
-                validate=validate,
-                window=window,
-                delay=args.delay,
-                options=options,
-                bootstrap=args.bootstrap,
-                bootstrap_block=args.bootstrap_block,
-                seed=args.seed,
-                progress=lambda stage: status.update(markup(stage)),
-            )
+        result = identify(
+            trials,
+            friction=args.friction,
+            fix=fix,
+            bounds=bounds,
+            start=start,
+            validate=validate,
+            window=window,
+            delay=args.delay,
+            options=options,
+            bootstrap=args.bootstrap,
+            bootstrap_block=args.bootstrap_block,
+            seed=args.seed,
+            progress=lambda stage: status.update(markup(stage)),
         )
     document = result_document(result)
     with output_set():  # the samples, then MODEL.json: renamed together once both are written
         if request is not None:
             from diffsim._cli._progress import chain_bar
-            from identify.bayes._posterior import sample_for_model
+            from identify.bayes._request import sample_for_model
 
             try:
                 with chain_bar(console, console.is_terminal) as progress:
@@ -433,25 +435,3 @@ def _posterior_summary(console, document) -> None:
         f"coordinate; 50 are needed for reliable estimates); "
         + ("converged" if mcmc["converged"] else "NOT converged: see the warnings")
     )
-
-
-# The library names its arguments; the CLI's messages name the flags that set them.
-_FLAGS = {"start": "--start", "multistart": "--multistart", "substeps": "--substeps",
-          "bootstrap_block": "--bootstrap-block", "bootstrap": "--bootstrap",
-          "friction": "--friction", "delay": "--delay", "fix": "--fix", "bounds": "--bounds"}  # fmt: skip
-
-
-def _flags(call):
-    """`call()`, its `InputError` reworded to name the flag where it names an argument."""
-    from diffsim._errors import InputError
-
-    try:
-        return call()
-    except InputError as e:
-        text = str(e)
-        for name, flag in _FLAGS.items():
-            text = text.replace(f" with {name}:", f" with {flag}:")
-        head, _, rest = text.partition(" ")
-        if head in _FLAGS:
-            text = f"{_FLAGS[head]} {rest}"
-        raise InputError(text) from None

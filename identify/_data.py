@@ -186,6 +186,7 @@ def _unused(trial: Trial, channels: dict, controller, where: str) -> list[str]:
 def window(trial: TrialData, start: float | None, end: float | None) -> TrialData:
     """The samples of `trial` from `start` to `end` [s from its first sample] (either None:
     that end of the trial); `InputError` if fewer than 50 samples remain."""
+    check_window(start, end)
     n = len(trial)
     first = 0 if start is None else math.ceil(start / trial.sample_period - 1e-9)
     last = n if end is None else math.floor(end / trial.sample_period + 1e-9) + 1
@@ -208,26 +209,15 @@ def window(trial: TrialData, start: float | None, end: float | None) -> TrialDat
     )
 
 
-def parse_window(text: str | None) -> tuple[float | None, float | None] | None:
-    """`START:END` [s], either side optional (`0.72:`, `:10`), into (start, end)."""
-    if text is None:
-        return None
-    head, colon, tail = text.partition(":")
-    try:
-        if not colon:
-            raise ValueError
-        start = float(head) if head.strip() else None
-        end = float(tail) if tail.strip() else None
-    except ValueError:
-        raise InputError(
-            f"window {text!r} is not START:END in seconds (e.g. 0.72:)", parameter="window"
-        ) from None
+def check_window(start: float | None, end: float | None) -> None:
+    """`InputError` naming the window for times no trial has: NaN, inf or negative seconds,
+    or a start not before the end (either may be None: that end of the trial)."""
+    shown = f"{'' if start is None else f'{start:g}'}:{'' if end is None else f'{end:g}'}"
     for value in (start, end):
         if value is not None and not (math.isfinite(value) and value >= 0):
-            raise InputError(f"window {text!r}: times must be finite and >= 0", parameter="window")
+            raise InputError(f"window {shown}: times must be finite and >= 0", parameter="window")
     if start is not None and end is not None and not start < end:
-        raise InputError(f"window {text!r}: START must be before END", parameter="window")
-    return start, end
+        raise InputError(f"window {shown}: START must be before END", parameter="window")
 
 
 def check_joint(trials: Sequence[TrialData]) -> str:

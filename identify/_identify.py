@@ -140,7 +140,8 @@ def identify(
     if unknown:
         raise InputError(
             f"start {unknown[0]}: no parameter of the {friction} fit of these trials "
-            f"(they have: {', '.join(sorted(known))})"
+            f"(they have: {', '.join(sorted(known))})",
+            parameter="start",
         )
     for model in models:
         say(f"fitting {model} friction")
@@ -183,13 +184,23 @@ def _check(friction, fix, bounds, start, bootstrap, bootstrap_block, delay) -> N
             f"bootstrap {bootstrap!r}: give a whole number of refits >= 0", parameter="bootstrap"
         )
     if bootstrap == 1:
-        raise InputError("bootstrap 1: a spread needs at least 2 refits (100s are usual)")
+        raise InputError(
+            "bootstrap 1: a spread needs at least 2 refits (100s are usual)", parameter="bootstrap"
+        )
     if bootstrap_block is not None and not bootstrap_block > 0:
-        raise InputError(f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s")
+        raise InputError(
+            f"bootstrap_block {bootstrap_block!r}: give a duration > 0 s",
+            parameter="bootstrap_block",
+        )
     if delay and bootstrap:
-        raise InputError("bootstrap with delay: the bootstrap does not resample delays yet")
+        raise InputError(
+            "bootstrap with delay: the bootstrap does not resample delays yet",
+            parameter=("bootstrap", "delay"),
+        )
     if friction not in MODELS + ("auto",):
-        raise InputError(f"friction {friction!r} is not one of {MODELS + ('auto',)}")
+        raise InputError(
+            f"friction {friction!r} is not one of {MODELS + ('auto',)}", parameter="friction"
+        )
     check_physical(dict(fix or {}), dict(bounds or {}))
     check_start(dict(start or {}), dict(fix or {}))
 

@@ -40,13 +40,15 @@ class FitOptions:
         for name in ("substeps", "max_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError(f"{name} {value!r}: give a whole number >= 1")
+                raise InputError(f"{name} {value!r}: give a whole number >= 1", parameter=name)
         m = self.multistart
         if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise InputError(f"multistart {m!r}: give a whole number of starts >= 0")
+            raise InputError(
+                f"multistart {m!r}: give a whole number of starts >= 0", parameter="multistart"
+            )
         for name in ("segment_duration", "tolerance", "cutoff"):
             value = getattr(self, name)
             if value is None and name == "cutoff":
                 continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise InputError(f"{name} {value!r}: give a finite number > 0")
+                raise InputError(f"{name} {value!r}: give a finite number > 0", parameter=name)

@@ -197,57 +197,11 @@ def parameterise(
     )
 
 
-def parse_assignments(items, what: str) -> dict[str, float]:
-    """`NAME=VALUE` strings (from --fix) into a dict; `InputError` naming the bad one."""
-    out = {}
-    for item in items or ():
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        try:
-            if not sep:
-                raise ValueError
-            number = float(value)
-        except ValueError:
-            raise InputError(f"{what} {item!r} is not NAME=VALUE with a number") from None
-        if not math.isfinite(number):
-            raise InputError(f"{what} {item!r}: the value is not finite")
-        if name in out:
-            raise InputError(f"{what} {name} is given twice ({out[name]:g} and {number:g})")
-        out[name] = number
-    return out
-
-
-def parse_bounds(items) -> dict[str, tuple[float, float]]:
-    """`NAME=LO:HI` strings (from --bounds) into a dict."""
-    out = {}
-    for item in items or ():
-        name, sep, rest = item.partition("=")
-        name = name.strip()
-        lo, colon, hi = rest.partition(":")
-        try:
-            if not (sep and colon):
-                raise ValueError
-            pair = (float(lo), float(hi))
-        except ValueError:
-            raise InputError(
-                f"bounds {item!r} is not NAME=LO:HI with numbers", parameter="bounds"
-            ) from None
-        if name in out:
-            raise InputError(f"bounds {name} is given twice", parameter="bounds")
-        out[name] = pair
-    return out
-
-
 def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, float]]) -> None:
     """`InputError`, naming the option and parameter, for a fixed value or a bound that no
     joint can have: an unknown name, NaN or inf, a negative inertia, damping or friction (or a
     zero where it must be > 0, as the model file's rules), LO >= HI, a bound both fixed."""
-    for name, value in fix.items():
-        _known(name, "fix")
-        try:
-            _check_value(name, value, None)
-        except InputError as e:
-            raise InputError(f"fix {name}={value:g}: {e}", parameter="fix") from None
+    check_values(fix, "fix")
     for name, (lo, hi) in bounds.items():
         _known(name, "bounds")
         option = f"bounds {name}={lo:g}:{hi:g}"
@@ -264,6 +218,17 @@ def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, f
             raise InputError(
                 f"{option}: {name} must be {sign}, so LO must be >= 0", parameter="bounds"
             )
+
+
+def check_values(values: Mapping[str, float], parameter: str) -> None:
+    """`InputError` naming `parameter` ("fix", "start") and the name for a value no joint can
+    have: an unknown name, NaN or inf, a negative inertia, damping or friction."""
+    for name, value in values.items():
+        _known(name, parameter)
+        try:
+            _check_value(name, value, None)
+        except InputError as e:
+            raise InputError(f"{parameter} {name}={value:g}: {e}", parameter=parameter) from None
 
 
 def _known(name: str, option: str) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 from diffsim import InputError
 
 from .._data import local_states, noise_scale
-from .._parameters import Parameterisation, check_physical
+from .._parameters import Parameterisation, check_values
 from ._equation_error import default_cutoff, equation_error, speed_noise
 
 # A model that contains another starts from that one's optimum too (Stribeck is Coulomb at
@@ -25,11 +25,10 @@ def check_start(start: Mapping[str, float], fix: Mapping[str, float]) -> None:
     """`InputError` naming the parameter for a start no joint can have, or a fixed one."""
     for name, value in start.items():
         if name in fix:
-            raise InputError(f"start {name}={value:g}: {name} is fixed (at {fix[name]:g})")
-    try:
-        check_physical(dict(start), {})
-    except InputError as e:  # the same rules as a fixed value
-        raise InputError("start" + str(e)[len("fix") :]) from None
+            raise InputError(
+                f"start {name}={value:g}: {name} is fixed (at {fix[name]:g})", parameter="start"
+            )
+    check_values(start, "start")  # the same rules as a fixed value
 
 
 def start_values(model, names, data, fixed, cutoff, given=None) -> dict[str, float]:
