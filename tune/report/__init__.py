@@ -2,8 +2,9 @@
 self-contained HTML page of sections of text, figures (PNG embedded as base64) and tables.
 
 `_html` (the page, generic: it knows nothing of models or gains), `_sections` (the sections of
-a model and of its gains), `_figures` and `_regions` (matplotlib figures), `_cli` (the
-`diffsim report` subcommand). It reads documents only, so it needs neither the recordings nor
+a model), `_gains` (the section of its tuned gains), `_format` (a table cell, an embedded
+figure), `_figures` and `_regions` (matplotlib figures), `_cli` (the `diffsim report`
+subcommand). It reads documents only, so it needs neither the recordings nor
 a fit; it sits in tune, the top layer, because it draws both identify's and tune's results.
 One file, no external resources, readable offline.
 
@@ -20,7 +21,7 @@ _EXPORTS = {
     "Warnings": "._html",
     "render": "._html",
     "model_report": "._sections",
-    "gains_section": "._sections",
+    "gains_section": "._gains",
     "regions_figure": "._regions",
     "stability_boundary": "._regions",
 }

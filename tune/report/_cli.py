@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
 
     # parse_model's checks (every other reader's), then the schema of the rest it reads
     check_report_document(document, path=args.model)
-    from ._sections import gains_section, model_report
+    from ._gains import gains_section
+    from ._sections import model_report
 
     gains = gains_section(read_gains(args.gains), document) if args.gains else None
     html = model_report(document, samples=read_samples(args.model, document), gains=gains)

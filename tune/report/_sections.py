@@ -20,20 +20,11 @@ import numpy as np
 from identify._selection import CORRELATION_LIMIT
 
 from . import _figures as F
-from ._html import Image, Paragraph, Section, Table, Warnings, render
+from ._format import cell, image
+from ._html import Paragraph, Section, Table, Warnings, render
 
 _CORNER_MAX = 8
 _SIGNED = ("offset", "gravity_angle")
-
-
-def _g(value, digits: int = 4) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    return f"{value:.{digits}g}"
-
-
-def _image(figure, caption: str) -> Image:
-    return Image(F.png(figure), caption=caption)
 
 
 def identifiability(document: Mapping[str, Any]) -> dict[str, str]:
@@ -75,15 +66,15 @@ def summary_table(document: Mapping[str, Any]) -> Table:
         ci = e.get("ci95") or [None, None]
         row = [
             name,
-            _g(e["value"], 6),
+            cell(e["value"], 6),
             e.get("unit", ""),
-            "fixed" if e.get("fixed") else _g(e.get("std")),
-            "-" if e.get("fixed") else f"[{_g(ci[0])}, {_g(ci[1])}]",
+            "fixed" if e.get("fixed") else cell(e.get("std")),
+            "-" if e.get("fixed") else f"[{cell(ci[0])}, {cell(ci[1])}]",
         ]
         if posterior:
             p = e.get("posterior")
             row += (
-                [_g(p["mean"], 6), _g(p["std"]), f"[{_g(p['q05'])}, {_g(p['q95'])}]"]
+                [cell(p["mean"], 6), cell(p["std"]), f"[{cell(p['q05'])}, {cell(p['q95'])}]"]
                 if p
                 else ["-", "-", "-"]
             )
@@ -124,12 +115,12 @@ def _metrics_table(document) -> Table:
                     t.get("kind", ""),
                     role,
                     t.get("samples", ""),
-                    _g(m.get("fit_percent")),
-                    _g(m.get("rmse")),
-                    _g(m.get("relative_error_percent")),
+                    cell(m.get("fit_percent")),
+                    cell(m.get("rmse")),
+                    cell(m.get("relative_error_percent")),
                     _ljung_box(m.get("ljung_box", {}).get("p_value")),
-                    _g(t.get("free_run", {}).get("fit_percent")),
-                    _g(t.get("free_run", {}).get("rmse")),
+                    cell(t.get("free_run", {}).get("fit_percent")),
+                    cell(t.get("free_run", {}).get("rmse")),
                 ]
             )
     return Table(
@@ -147,7 +138,7 @@ def _metrics_table(document) -> Table:
 def _ljung_box(p) -> str:
     if isinstance(p, int | float) and 0 <= p < 1e-15:
         return "< 1e-15"  # the chi-square tail underflows: "0" would read as exact
-    return _g(p, 3)
+    return cell(p, 3)
 
 
 def all_warnings(document: Mapping[str, Any]) -> list[str]:
@@ -174,7 +165,7 @@ def _overlays(document, unit: str) -> list:
                 t["trace"], title=f"{role} {t['name']} ({t.get('kind', '')})", unit=unit, band=band
             )
             blocks.append(
-                _image(
+                image(
                     figure,
                     f"{role} {t['name']}: measured and simulated position; below, on its own "
                     "scale, the residual and (with a posterior) the 90 % band about the "
@@ -199,7 +190,7 @@ def _bode(document) -> list:
             first_order=fit,
         )
         blocks.append(
-            _image(
+            image(
                 figure,
                 f"{name}: measured frequency response (H1) against the "
                 "identified linear part, coherence below",
@@ -208,9 +199,9 @@ def _bode(document) -> list:
         if fit:
             blocks.append(
                 Paragraph(
-                    f"first-order fit over {_g(fr['band_hz'][0])} to {_g(fr['band_hz'][1])} Hz: "
-                    f"J = {_g(fr['inertia'])}, b = {_g(fr['damping'])}, DC gain "
-                    f"{_g(fr['dc_gain_db'])} dB, corner {_g(fr['corner_frequency'])} rad/s"
+                    f"first-order fit over {cell(fr['band_hz'][0])} to {cell(fr['band_hz'][1])} Hz: "
+                    f"J = {cell(fr['inertia'])}, b = {cell(fr['damping'])}, DC gain "
+                    f"{cell(fr['dc_gain_db'])} dB, corner {cell(fr['corner_frequency'])} rad/s"
                 )
             )
     return blocks
@@ -232,7 +223,7 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
         Table(
             ["parameter", "autocorrelation time [steps]", "effective samples", "prior"],
             [
-                [n, _g(tau.get(n)), _g(ess.get(n)), _prior_text(mcmc.get("priors", {}).get(n))]
+                [n, cell(tau.get(n)), cell(ess.get(n)), _prior_text(mcmc.get("priors", {}).get(n))]
                 for n in tau
             ],
             caption="chain diagnostics",
@@ -248,7 +239,7 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
     shown = names[:_CORNER_MAX]
     reference = [values.get(n, math.nan) for n in shown]
     blocks.append(
-        _image(
+        image(
             F.corner(
                 samples["samples"][:, : len(shown)],
                 _labels(shown, samples, document),
@@ -258,7 +249,7 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
         )
     )
     blocks.append(
-        _image(
+        image(
             F.trace_plot(
                 samples["trace"],
                 samples["trace_steps"],
@@ -272,7 +263,7 @@ def _posterior(document, samples: Mapping[str, np.ndarray] | None) -> list:
     traces = {t["name"]: t.get("trace") for t in document.get("trials", [])}
     for name, band in mcmc.get("predictive", {}).items():
         blocks.append(
-            _image(
+            image(
                 F.predictive(band, traces.get(name), title=name, unit=unit),
                 f"{name}: posterior predictive bands",
             )
@@ -299,7 +290,7 @@ def _labels(names, samples, document) -> list[str]:
 def _prior_text(spec) -> str:
     if not spec:
         return "-"
-    args = ", ".join(f"{k}={_g(v)}" for k, v in spec.items() if k != "distribution")
+    args = ", ".join(f"{k}={cell(v)}" for k, v in spec.items() if k != "distribution")
     return f"{spec['distribution']}({args})"
 
 
@@ -308,7 +299,7 @@ def _numbers(document) -> list:
     free = document.get("free", [])
     if free and document.get("correlation"):
         rows = [
-            [n] + [_g(v, 3) for v in row]
+            [n] + [cell(v, 3) for v in row]
             for n, row in zip(free, document["correlation"], strict=True)
         ]
         blocks.append(
@@ -376,130 +367,3 @@ def model_report(
         sections.append(gains)
     sections.append(Section("Numbers", _numbers(document)))
     return render(title or "diffsim model report", sections, subtitle=intro)
-
-
-# What the baseline is, by where tune took it from ("baseline_source" in GAINS.json).
-_BASELINE = {
-    "model": "baseline: the gains of the controller in MODEL.json, which tuning started from",
-    "default": "baseline: tune's default start, which tuning started from (track: K_p at half "
-    "the passive limit 2b/T, no damping or feed-forward; impedance: the target stiffness "
-    "and damping set directly as gains)",
-}
-# Performance terms that repeat another one when nothing is penalised (tune._objectives).
-_SAME_AS = {"cost": ("rmse", "impedance_error"), "objective": ("cost",)}
-
-
-def _performance_unit(name: str, u) -> str:
-    return {
-        "rmse": u.angle,
-        "max_error": u.angle,
-        "cost": "",
-        "objective": "",
-        "peak_torque": u.torque,
-        "peak_velocity": f"{u.angle}/s",
-        "impedance_error": "1 (relative)",
-        "penalty": "excess over the limits (0: within)",
-    }.get(name, "")
-
-
-def _performance_rows(tuned: Mapping, baseline: Mapping, u) -> list[list[str]]:
-    rows = []
-    for name, value in tuned.items():
-        if not isinstance(value, int | float):
-            continue
-        twins = [t for t in _SAME_AS.get(name, ()) if t in tuned]
-        if any(tuned[t] == value and baseline.get(t) == baseline.get(name) for t in twins):
-            continue  # equal to the row it repeats (no penalty): shown once
-        rows.append(
-            [name.replace("_", " "), _g(value), _g(baseline.get(name)), _performance_unit(name, u)]
-        )
-    return rows
-
-
-def _constraint_rows(constraints: Mapping) -> list[list[str]]:
-    rows = []
-    for name, c in constraints.items():
-        if not isinstance(c, Mapping):
-            rows.append([name.replace("_", " "), str(c), "", "", ""])
-            continue
-        details = []
-        if c.get("required_margin") is not None:
-            details.append(f"required {_g(c['required_margin'])}")
-        if c.get("gain_margin_db") is not None:
-            details.append(f"gain margin {_g(c['gain_margin_db'], 3)} dB")
-        if c.get("phase_margin_deg") is not None:
-            details.append(f"phase margin {_g(c['phase_margin_deg'], 3)} deg")
-        ok = c.get("ok")
-        rows.append(
-            [
-                name.replace("_", " "),
-                _g(c.get("margin")),
-                c.get("unit", ""),
-                "-" if ok is None else ("yes" if ok else "NO"),
-                ", ".join(details),
-            ]
-        )
-    return rows
-
-
-def gains_section(gains: Mapping[str, Any], document: Mapping[str, Any] | None = None) -> Section:
-    """The gains of a GAINS.json: tuned beside the baseline, the constraints and the task's
-    performance as tables with units, and the passive and stable regions on the plant of the
-    MODEL.json `document` (where the gains and the model have the terms)."""
-    from diffsim._units import impedance_units
-
-    joint = (document or {}).get("joint", "rotary")
-    u = impedance_units(joint)
-    baseline = gains.get("baseline", {})
-    rows = [
-        [n, _g(g.get("value")), _g(baseline.get(n, {}).get("value")), g.get("unit", "")]
-        for n, g in gains.get("gains", {}).items()
-    ]
-    source = _BASELINE.get(gains.get("baseline_source"), "baseline: the gains tuning started from")
-    blocks: list = [Table(["gain", "tuned", "baseline", "unit"], rows, caption=source)]
-    constraints = gains.get("constraints")
-    if isinstance(constraints, Mapping) and constraints:
-        blocks.append(
-            Table(
-                ["constraint", "margin", "unit", "holds", "detail"],
-                _constraint_rows(constraints),
-                caption="constraints on the tuned gains: a margin >= 0 holds (passivity: "
-                "b - K_p (T/2 + T_d) - |K_d|; stability: 1 - |z|max of the loop coupled to "
-                "each human stiffness K_h; bounds: distance to the gain's box)",
-            )
-        )
-    performance = gains.get("performance")
-    if isinstance(performance, Mapping) and performance:
-        blocks.append(
-            Table(
-                ["performance", "tuned", "baseline", "unit"],
-                _performance_rows(performance, gains.get("baseline_performance") or {}, u),
-                caption="the task simulated with each set of gains (objective = cost + "
-                "penalty; rows equal to another are shown once)",
-            )
-        )
-    figure = _regions(gains, document) if document is not None else None
-    if figure is not None:
-        blocks.append(_image(figure, "passive and stable gain regions, the gains marked"))
-    return Section("Gains", blocks)
-
-
-def _regions(gains: Mapping[str, Any], document: Mapping[str, Any]):
-    """The region figure of the gains' PD law on the model's plant; None where either lacks a
-    term (no kp, no rate, no inertia or damping)."""
-    values = {n: e.get("value") for n, e in document["parameters"].items()}
-    kp = gains.get("gains", {}).get("kp", {}).get("value")
-    kd = gains.get("gains", {}).get("kd", {}).get("value", 0.0)
-    rate = gains.get("sample_rate")
-    if kp is None or not rate or not values.get("inertia") or values.get("damping") is None:
-        return None
-    from ._regions import regions_figure  # JAX: only for a page with gains
-
-    return regions_figure(
-        values["inertia"],
-        values["damping"],
-        1.0 / rate,
-        kp=kp,
-        kd=kd,
-        joint=document.get("joint", "rotary"),
-    )
