@@ -412,9 +412,7 @@ def test_held_nuisance_is_the_full_posterior_at_the_optimum():
     param, problem, layout, x, _ = pendulum_problem(0)
     fit = FitProblem(param, (problem,), layout, x)
     full = prepare(fit, trial_names=("swing",), options=SamplerOptions(walkers=16))
-    held = prepare(
-        fit, trial_names=("swing",), options=SamplerOptions(walkers=16, nuisance="hold")
-    )
+    held = prepare(fit, trial_names=("swing",), options=SamplerOptions(walkers=16, nuisance="hold"))
     assert full.theta.size == 5 and held.theta.size == 3
     assert not any(c.startswith("nuisance:") for c in held.coordinates)
     thetas = held.initial[:4]

@@ -139,8 +139,8 @@ def test_posterior_of_a_mismatched_swing_stays_at_least_squares(mismatched_swing
 def test_continuity_gaps_weighed_at_the_sensor_noise_drift_and_are_caught(mismatched_swing):
     """The old log-posterior (gaps not divided by the residual scale) leaves the optimum; the
     chain's checks say so instead of reporting it."""
-    from identify.bayes import _mcmc
     from identify import SamplerOptions
+    from identify.bayes import _mcmc
     from identify.bayes._posterior_checks import checked
     from identify.bayes._start import prepare
 
