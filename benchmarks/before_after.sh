@@ -11,6 +11,9 @@
 # processes) come from /usr/bin/time, beside the load average when it started; the
 # benchmarks' own output goes to OUT/NAME.ROUND.TREE.log and a summary line to OUT/times.tsv.
 # PYTHON (default python) runs them; IDENTIFY_ARGS and MCMC_ARGS override the arguments.
+# Caveat: with the project installed editable, a module a tree lacks is found in the
+# installed tree instead (its package __path__ is extended by the editable finder): a tree's
+# own benchmark imports only its own modules, but a script written for one tree may not.
 set -euo pipefail
 before=$(realpath "$1")
 after=$(realpath "$2")
