@@ -9,7 +9,7 @@ import pytest
 
 from diffsim import InputError, Trial
 from diffsim.leg import elery_joints, simulate_walking
-from diffsim.leg._simulate_walking import SMOOTHING_VELOCITY
+from diffsim.leg._leg_joints import SMOOTHING_VELOCITY
 from identify._walking import expand, joint_trials, link_inertia
 
 DAMPING, COULOMB = 0.8, 1.5  # the walk's knee [N m s/rad], [N m]

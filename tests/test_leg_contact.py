@@ -10,14 +10,9 @@ from mujoco import mjx
 
 from diffsim import Drive, Joint
 from diffsim.leg import _model
+from diffsim.leg._leg_joints import SMOOTHING_VELOCITY, LegJoints, joint_torque, with_joints
+from diffsim.leg._mjx_model import leg_mjx_model
 from diffsim.leg._model import ANKLE, HIP, KNEE, PELVIS_Z
-from diffsim.leg._simulate_walking import (
-    SMOOTHING_VELOCITY,
-    LegJoints,
-    joint_torque,
-    leg_mjx_model,
-    with_joints,
-)
 
 WEIGHT = _model.BODY_MASS * _model.GRAVITY
 

@@ -20,7 +20,7 @@ from diffsim.leg import (
     walking_trial,
 )
 from diffsim.leg._model import KNEE, sole_points
-from diffsim.leg._simulate_walking import stride_period
+from diffsim.leg._walking_trial import stride_period
 
 DEG = np.pi / 180
 

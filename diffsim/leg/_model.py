@@ -22,7 +22,7 @@ kg m^2; foot 1.09 kg, 0.266 m long, I = 0.0174 kg m^2 (about each COM, sagittal 
 rest of the body (62.9 kg) rides on the trolley, so the vertical slide carries 75 kg.
 
 The hip is never free: `pelvis_x` and `hip` get a large armature and are driven along the
-reference by a feed-forward plus stiff PD force (`diffsim.leg._simulate_walking`), so the
+reference by a feed-forward plus stiff PD force (`diffsim.leg._simulate_leg`), so the
 leg's reaction barely disturbs them; `pelvis_z` is free (the body's weight is real).
 """
 
