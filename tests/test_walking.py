@@ -14,12 +14,18 @@ from diffsim.leg import (
     load_reference_gait,
     simulate_leg,
     simulate_walking,
+    stride_figures,
     table_gains,
     trial_loss,
+    trial_stride_figures,
     walking_controller,
+    walking_gains,
     walking_trial,
 )
+from diffsim.leg._leg_gains import ADAPTATION
 from diffsim.leg._model import KNEE, sole_points
+from diffsim.leg._stride_figures import heel_strikes
+from diffsim.leg._walking_controller import ANKLE, EARLY_STANCE, PUSH_OFF, TOUCHDOWN
 from diffsim.leg._walking_trial import stride_period
 
 DEG = np.pi / 180
@@ -85,28 +91,34 @@ def walk():
 
 
 def _strides(trial):
-    state = trial["controller.phase"]
-    return np.flatnonzero((state[1:] == 0) & (state[:-1] == 4)) + 1  # touchdown -> early
-
-
-def _longest_run(flags) -> int:
-    """Longest run of True: the swing, where the GRF stays under 20 N (the contact's
-    sub-50 ms chatter in stance makes shorter runs)."""
-    edges = np.diff(np.concatenate([[0], flags.astype(int), [0]]))
-    return int(np.max(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)))
+    return heel_strikes(trial["controller.phase"])
 
 
 def _stride_figures(trial):
-    """Per stride (controller's heel strike to heel strike): period [s], stance share of
-    the cycle (1 - the longest run with GRF <= 20 N: heel/toe chatter in stance makes
-    shorter ones), peak knee flexion [rad]."""
-    starts = _strides(trial)
-    assert len(starts) >= 2
-    figures = []
-    for a, b in zip(starts[:-1], starts[1:], strict=True):
-        stance = 1.0 - _longest_run(trial["grf"][a:b] <= 20.0) / (b - a)
-        figures.append(((b - a) * trial.sample_period, stance, np.max(trial["knee.position"][a:b])))
-    return np.array(figures)
+    """Per stride: period [s], stance share [1], peak knee flexion [rad]."""
+    figures = trial_stride_figures(trial)
+    assert len(figures.period) >= 1
+    return np.stack([figures.period, figures.stance, figures.peak_knee], axis=-1)
+
+
+def test_stride_figures_on_a_made_up_trial():
+    # Heel strikes at 1.0, 2.0 and 2.8 s (1 kHz): swings (GRF 0) of 0.4 and 0.3 s, a 20 ms
+    # chatter gap in stance that must not count as swing, knee peaks 1.0 and 1.1 rad.
+    state = np.zeros(2900, dtype=int)
+    for strike in (1000, 2000, 2800):
+        state[strike - 100 : strike] = TOUCHDOWN
+    grf = np.full(2900, 700.0)
+    grf[1600:2000] = 0.0
+    grf[2500:2800] = 0.0
+    grf[1200:1220] = 5.0
+    knee = np.zeros(2900)
+    knee[1700], knee[2600] = 1.0, 1.1
+    figures = stride_figures(state, grf, knee, 1e-3)
+    np.testing.assert_allclose(figures.start, [1.0, 2.0])
+    np.testing.assert_allclose(figures.period, [1.0, 0.8])
+    np.testing.assert_allclose(figures.stance, [0.6, 0.625])
+    np.testing.assert_allclose(figures.peak_knee, [1.0, 1.1])
+    assert figures.table().splitlines()[2] == "| 1 | 1.000 | 1.000 | 0.600 | 57.3 |"
 
 
 def _check_gait(trial, reference, speed):
@@ -162,16 +174,56 @@ def test_walk_at_1_6_m_s_does_not_stall(fast_walks):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="1.6 m/s: stance 0.735, strides 1.052 s (Table V: 0.807), peak knee 73.8 deg: at "
-    "t_td the heel is still 8 mm up and moving forward at 1.4 m/s, lands 30 ms later 4.7 cm "
-    "further ahead, and the ankle reaches q_a,po 0.25 s late; in push-off the ankle is held "
-    "at its 130 N m limit for 56 ms (the 0.2 m toe lever needs more to lift the heel)",
-)
 def test_walk_at_1_6_m_s_meets_the_acceptance(reference, fast_walks):
-    knee = _check_gait(fast_walks[1.6], reference, 1.6)
+    # With Table V alone: stance 0.735, strides 1.052 s (Table V: 0.807), peak knee 73.8 deg,
+    # the ankle at its 130 N m limit 56 ms a stride. With this leg's adaptation (walking_gains):
+    # MEASURED_1_6
+    trial = fast_walks[1.6]
+    assert len(_strides(trial)) >= 9
+    knee = _check_gait(trial, reference, 1.6)
     assert np.all((knee > 50 * DEG) & (knee < 70 * DEG))
+    # The constraint the adaptation was searched under: the ankle never reaches its limit.
+    assert np.max(np.abs(trial["ankle.torque"])) < 130.0 - 1e-6
+    assert trial.metadata["controller"]["adaptation"] == pytest.approx(
+        {name: change[-1] for name, change in ADAPTATION.items()}
+    )
+
+
+def test_walking_gains_are_the_table_up_to_1_3_m_s_and_adapted_at_1_6():
+    leaves = lambda g: [np.asarray(x) for x in jax.tree.leaves(g)]
+    for speed in (0.9, 1.1, 1.3):
+        for a, b in zip(leaves(walking_gains(speed)), leaves(table_gains(speed)), strict=True):
+            np.testing.assert_array_equal(a, b)
+    table, adapted = table_gains(1.6), walking_gains(1.6)
+    assert float(adapted.stiffness[PUSH_OFF, ANKLE]) == pytest.approx(300.0)
+    assert float(adapted.push_off_time) == pytest.approx(0.36)
+    assert float(adapted.swing_time) == pytest.approx(0.52)
+    assert float(adapted.equilibrium[EARLY_STANCE, ANKLE]) == pytest.approx(0.04)
+    # t_td and q_a,po are the table's, so the nominal stride is Table V's.
+    assert float(adapted.touchdown_time) == float(table.touchdown_time)
+    assert float(adapted.push_off_angle) == float(table.push_off_angle)
+    # Push-off now ends at the reference phase it ends at 1.1 and 1.3 m/s (about 0.70).
+    reference = load_reference_gait()
+
+    def push_off_end(g):
+        phase_po = reference.push_off_phase(float(g.push_off_angle))
+        return phase_po + (1 - phase_po) * float(g.push_off_time / g.touchdown_time)
+
+    ends = [push_off_end(table_gains(v)) for v in (1.1, 1.3)] + [push_off_end(adapted)]
+    assert np.ptp(ends) < 0.015 and push_off_end(table) < 0.64
+    # Halfway between the 1.3 and 1.6 rows, half the change; amputee gains are the table's.
+    half = walking_gains(1.45)
+    assert float(half.swing_time) == pytest.approx(float(table_gains(1.45).swing_time) - 0.01)
+    amputee = zip(leaves(walking_gains(1.6, "amputee")), leaves(table_gains(1.6, "amputee")))
+    for a, b in amputee:
+        np.testing.assert_array_equal(a, b)
+
+
+def test_unknown_gain_change_names_the_change():
+    from diffsim.leg._leg_gains import adapted
+
+    with pytest.raises(InputError, match="'push_off_knee'"):
+        adapted(table_gains(1.6), {"push_off_knee": 1.0})
 
 
 def test_speed_outside_table_v_is_an_input_error():

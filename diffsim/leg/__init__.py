@@ -5,6 +5,8 @@ recording = leg.simulate_walking(speed=1.1, strides=10)
 """
 
 from ._ankle_law import AnkleLaw as AnkleLaw
+from ._leg_gains import adaptation as adaptation
+from ._leg_gains import walking_gains as walking_gains
 from ._leg_joints import LegJoints as LegJoints
 from ._leg_joints import elery_joints as elery_joints
 from ._mjx_model import CONVERGED_ITERATIONS as CONVERGED_ITERATIONS
@@ -16,6 +18,9 @@ from ._reference_gait import load_reference_gait as load_reference_gait
 from ._simulate_leg import LegTrajectory as LegTrajectory
 from ._simulate_leg import simulate_leg as simulate_leg
 from ._simulate_walking import simulate_walking as simulate_walking
+from ._stride_figures import StrideFigures as StrideFigures
+from ._stride_figures import stride_figures as stride_figures
+from ._stride_figures import trial_stride_figures as trial_stride_figures
 from ._walking_controller import STATES as STATES
 from ._walking_controller import WalkingController as WalkingController
 from ._walking_controller import WalkingGains as WalkingGains

@@ -8,12 +8,13 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from ._leg_gains import adaptation, walking_gains
 from ._leg_joints import LegJoints, elery_joints
 from ._mjx_model import CONVERGED_ITERATIONS, leg_mjx_model
 from ._model import ANKLE, HIP, KNEE, PELVIS_X, PELVIS_Z
 from ._reference_gait import ReferenceGait
 from ._simulate_leg import simulate_leg
-from ._walking_controller import WalkingGains, table_gains
+from ._walking_controller import WalkingGains
 from ._walking_loss import walking_controller
 from ._walking_trial import walking_trial
 
@@ -36,7 +37,8 @@ def simulate_walking(
         strides: about this many strides (nominal stride time `stride_period`).
         joints: knee and ankle joint models (default `elery_joints()`); give known friction
             and damping here to make identification data.
-        gains: controller gains (default Table IV + Table V at `speed` for `subject`).
+        gains: controller gains (default `walking_gains(speed, subject)`: Table IV + Table V,
+            adapted to this leg above 1.3 m/s).
         sample_period: controller tick = MuJoCo step [s].
         reference: the reference stride (default the shipped one).
 
@@ -59,7 +61,9 @@ def simulate_walking(
         raise InputError(f"strides must be positive, got {strides}")
     reference = load_reference_gait() if reference is None else reference
     joints = elery_joints() if joints is None else joints
-    gains = table_gains(speed, subject) if gains is None else gains
+    # What the default departs from Table IV/V by, for the recording's readers.
+    changes = adaptation(speed, subject) if gains is None else None
+    gains = walking_gains(speed, subject) if gains is None else gains
     trial = walking_trial(reference, speed=speed, strides=strides, sample_period=sample_period)
     # Forward only, so the contact is solved to convergence (see `leg_mjx_model`).
     model = leg_mjx_model(sample_period, iterations=CONVERGED_ITERATIONS)
@@ -91,7 +95,13 @@ def simulate_walking(
     metadata = {
         "speed": speed,
         "subject": subject,
-        "controller": {"kind": "walking_fsm", "states": list(STATES), **_plain(gains)},
+        "controller": {
+            "kind": "walking_fsm",
+            "states": list(STATES),
+            **_plain(gains),
+            # Table IV/V changes in the default gains (None: gains given by the caller).
+            "adaptation": changes,
+        },
         "joints": {"knee": _plain(joints.knee), "ankle": _plain(joints.ankle)},
         "reference": ATTRIBUTION,
         "timestep": sample_period,
