@@ -6,16 +6,17 @@
 The first prints, per speed, one line per stride of `diffsim.leg.simulate_walking` with its
 default gains (`diffsim.leg.walking_gains`): stride time, stance share and peak knee flexion
 (`diffsim.leg.trial_stride_figures`), with the nominal stride time and the peak ankle torque
-against its limit. The second walks a grid of changes to the table gains at one speed (one
-vmapped batch of short walks on the converged contact) and ranks them by the gait acceptance
-of tests/test_walking.py, with the ankle's torque limit as a constraint: a candidate whose
-ankle command reaches the limit (the drive saturates) is infeasible whatever its gait.
+against its limit. The second walks, at one speed, the table gains, the adapted ones and the
+adapted ones with each change left out (one vmapped batch of short walks on the converged
+contact), ranked by the gait acceptance of tests/test_walking.py with the ankle's torque
+limit as a constraint: a candidate whose ankle command reaches the limit (the drive
+saturates) is infeasible whatever its gait. The adaptation itself was found by batches like
+these over one or two changes at a time (diffsim.leg._leg_gains says which and why).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import time
 
 import jax
@@ -23,17 +24,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from diffsim import leg
-from diffsim.leg._leg_gains import adapted
+from diffsim.leg._leg_gains import ADAPTATION, adaptation, adapted
 from diffsim.leg._model import KNEE
 from diffsim.leg._walking_trial import stride_period
 
-# The grid --search walks: each name of diffsim.leg._leg_gains.ADAPTATION -> changes tried.
-GRID = {
-    "push_off_ankle_stiffness": (0.0, -158.0),
-    "push_off_time": (0.0, 0.06),
-    "swing_time": (0.0, -0.02),
-    "early_stance_ankle_equilibrium": (0.0, 0.04),
-}
+
+def candidates(speed: float) -> list[dict[str, float]]:
+    """What --search walks: the table, the adaptation (`walking_gains`' changes at `speed`),
+    and the adaptation with each change left out in turn (so each is seen to matter)."""
+    full = adaptation(speed) or {k: v[-1] for k, v in ADAPTATION.items()}
+    ablations = [{k: v for k, v in full.items() if k != name} for name in full]
+    return [{}, full, *ablations]
 
 
 def acceptance_violation(figures: leg.StrideFigures, nominal: float) -> float:
@@ -57,10 +58,8 @@ def search(speed: float, strides: float) -> None:
     joints = leg.elery_joints()
     limit = float(joints.ankle.drive.torque_limit)
     table = leg.table_gains(speed)
-    candidates = [
-        dict(zip(GRID, values, strict=True)) for values in itertools.product(*GRID.values())
-    ]
-    batch = jax.tree.map(lambda *a: jnp.stack(a), *(adapted(table, c) for c in candidates))
+    tried = candidates(speed)
+    batch = jax.tree.map(lambda *a: jnp.stack(a), *(adapted(table, c) for c in tried))
     trial = leg.walking_trial(reference, speed=speed, strides=strides)
     model = leg.leg_mjx_model(trial.sample_period, iterations=leg.CONVERGED_ITERATIONS)
 
@@ -71,16 +70,16 @@ def search(speed: float, strides: float) -> None:
 
     start = time.perf_counter()
     state, grf, knee, ankle = jax.tree.map(np.asarray, jax.jit(jax.vmap(walk))(batch))
-    print(f"{len(candidates)} walks of {strides} strides in {time.perf_counter() - start:.0f} s")
+    print(f"{len(tried)} walks of {strides} strides in {time.perf_counter() - start:.0f} s")
     nominal = stride_period(reference, speed)
     rows = []
-    for k in range(len(candidates)):
+    for k in range(len(tried)):
         figures = leg.stride_figures(state[k], grf[k], knee[k], trial.sample_period)
         feasible = ankle[k] < limit - 1e-6
         rows.append((not feasible, acceptance_violation(figures, nominal), k, figures))
     print(f"nominal stride {nominal:.3f} s; ankle limit {limit:g} N m; best first")
     for saturated, violation, k, figures in sorted(rows, key=lambda r: r[:2]):
-        changes = ", ".join(f"{n} {v:+g}" for n, v in candidates[k].items() if v)
+        changes = ", ".join(f"{n} {v:+g}" for n, v in tried[k].items())
         strides_text = " | ".join(
             f"{p:.3f} s {s:.3f} {np.rad2deg(q):.1f} deg"
             for p, s, q in zip(figures.period, figures.stance, figures.peak_knee, strict=True)

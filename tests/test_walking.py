@@ -26,6 +26,7 @@ from diffsim.leg._leg_gains import ADAPTATION
 from diffsim.leg._model import KNEE, sole_points
 from diffsim.leg._stride_figures import heel_strikes
 from diffsim.leg._walking_controller import ANKLE, EARLY_STANCE, PUSH_OFF, TOUCHDOWN
+from diffsim.leg._walking_controller import KNEE as KNEE_ROW
 from diffsim.leg._walking_trial import stride_period
 
 DEG = np.pi / 180
@@ -196,13 +197,15 @@ def test_walking_gains_are_the_table_up_to_1_3_m_s_and_adapted_at_1_6():
             np.testing.assert_array_equal(a, b)
     table, adapted = table_gains(1.6), walking_gains(1.6)
     assert float(adapted.stiffness[PUSH_OFF, ANKLE]) == pytest.approx(300.0)
-    assert float(adapted.push_off_time) == pytest.approx(0.36)
+    assert float(adapted.stiffness[PUSH_OFF, KNEE_ROW]) == pytest.approx(700.0)
+    assert float(adapted.push_off_time) == pytest.approx(0.34)
     assert float(adapted.swing_time) == pytest.approx(0.52)
-    assert float(adapted.equilibrium[EARLY_STANCE, ANKLE]) == pytest.approx(0.04)
+    assert float(adapted.equilibrium[EARLY_STANCE, ANKLE]) == pytest.approx(0.045)
     # t_td and q_a,po are the table's, so the nominal stride is Table V's.
     assert float(adapted.touchdown_time) == float(table.touchdown_time)
     assert float(adapted.push_off_angle) == float(table.push_off_angle)
-    # Push-off now ends at the reference phase it ends at 1.1 and 1.3 m/s (about 0.70).
+    # Push-off now ends after the reference's toe-off (phase 0.64), near where it ends at 1.1
+    # and 1.3 m/s (0.68-0.70), instead of before it.
     reference = load_reference_gait()
 
     def push_off_end(g):
@@ -210,12 +213,12 @@ def test_walking_gains_are_the_table_up_to_1_3_m_s_and_adapted_at_1_6():
         return phase_po + (1 - phase_po) * float(g.push_off_time / g.touchdown_time)
 
     ends = [push_off_end(table_gains(v)) for v in (1.1, 1.3)] + [push_off_end(adapted)]
-    assert np.ptp(ends) < 0.015 and push_off_end(table) < 0.64
+    assert np.ptp(ends) < 0.03 and min(ends) > 0.64 > push_off_end(table)
     # Halfway between the 1.3 and 1.6 rows, half the change; amputee gains are the table's.
     half = walking_gains(1.45)
     assert float(half.swing_time) == pytest.approx(float(table_gains(1.45).swing_time) - 0.01)
-    amputee = zip(leaves(walking_gains(1.6, "amputee")), leaves(table_gains(1.6, "amputee")))
-    for a, b in amputee:
+    ours, theirs = leaves(walking_gains(1.6, "amputee")), leaves(table_gains(1.6, "amputee"))
+    for a, b in zip(ours, theirs, strict=True):
         np.testing.assert_array_equal(a, b)
 
 
