@@ -177,8 +177,9 @@ def test_walk_at_1_6_m_s_does_not_stall(fast_walks):
 @pytest.mark.slow
 def test_walk_at_1_6_m_s_meets_the_acceptance(reference, fast_walks):
     # With Table V alone: stance 0.735, strides 1.052 s (Table V: 0.807), peak knee 73.8 deg,
-    # the ankle at its 130 N m limit 56 ms a stride. With this leg's adaptation (walking_gains):
-    # MEASURED_1_6
+    # the ankle at its 130 N m limit 56 ms a stride. With this leg's adaptation (walking_gains),
+    # measured over 8 strides: stance 0.639-0.646 (mean 0.640), peak knee 68.9-69.0 deg,
+    # strides 0.822-0.837 s, peak ankle torque 123.1 N m.
     trial = fast_walks[1.6]
     assert len(_strides(trial)) >= 9
     knee = _check_gait(trial, reference, 1.6)
