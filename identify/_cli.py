@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 HELP = "identify a joint's inertia, friction and gravity terms from recordings (.mcap)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -85,12 +86,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="SECONDS",
         help="the bootstrap's block length (default: each trial's HAC bandwidth)",
-    )
-    parser.add_argument(
-        "--no-compilation-cache",
-        action="store_true",
-        help="do not keep compiled programs between runs (also: DIFFSIM_COMPILATION_CACHE=0; "
-        "the cache is $XDG_CACHE_HOME/diffsim/jax, or DIFFSIM_COMPILATION_CACHE=DIR)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
@@ -170,37 +165,6 @@ def _check_not_a_log(path) -> None:
         )
 
 
-def compilation_cache(disabled: bool = False) -> Path | None:
-    """The folder of JAX's persistent compilation cache for this run, set up (None: off).
-
-    A fit compiles its solver (seconds on a small CPU) for every new shape of the data; the
-    cache keeps the compiled programs, so a later run on recordings of the same lengths skips
-    compilation. DIFFSIM_COMPILATION_CACHE=0 (or `disabled`) turns it off; =DIR moves it
-    from $XDG_CACHE_HOME/diffsim/jax (~/.cache/diffsim/jax). A folder that cannot be made
-    leaves it off (the run is only slower). Nothing is evicted (a bound on its size needs the
-    `filelock` package); a Stribeck fit adds some 0.2 MB, and the folder may be deleted.
-    """
-    import jax
-
-    setting = os.environ.get("DIFFSIM_COMPILATION_CACHE", "")
-    if disabled or setting.lower() in ("0", "off", "false", "no"):
-        return None
-    if setting and setting.lower() not in ("1", "on", "true", "yes"):
-        folder = Path(setting).expanduser()
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        folder = Path(base) / "diffsim" / "jax"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return None
-    jax.config.update("jax_compilation_cache_dir", str(folder))
-    # Every program, not only those over a second: a fit compiles some 20, most of them small.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return folder
-
-
 def single_threaded_blas() -> bool:
     """Run the OpenBLAS of numpy and scipy (their wheels' own copies) on one thread, unless
     OPENBLAS_NUM_THREADS says how many; returns whether it did.
@@ -236,7 +200,6 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    compilation_cache(args.no_compilation_cache)
     single_threaded_blas()
 
     from rich.console import Console

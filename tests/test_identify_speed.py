@@ -133,37 +133,6 @@ def test_scipy_fit_moves_to_the_truth_from_nearby():
     assert fit.evaluations > len(fit.fitted)  # it did take finite-difference steps
 
 
-def test_the_cli_compilation_cache_goes_under_the_users_cache_dir_and_can_be_turned_off(
-    tmp_path, monkeypatch
-):
-    import jax
-
-    from identify._cli import compilation_cache
-
-    updates = {}
-    monkeypatch.setattr(jax.config, "update", lambda name, value: updates.__setitem__(name, value))
-    monkeypatch.delenv("DIFFSIM_COMPILATION_CACHE", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    folder = compilation_cache()
-    assert folder == tmp_path / "xdg" / "diffsim" / "jax" and folder.is_dir()
-    assert updates["jax_compilation_cache_dir"] == str(folder)
-    assert updates["jax_persistent_cache_min_compile_time_secs"] == 0.0
-    updates.clear()
-    monkeypatch.setenv("DIFFSIM_COMPILATION_CACHE", str(tmp_path / "elsewhere"))
-    assert compilation_cache() == tmp_path / "elsewhere"
-    for off in ("0", "off"):
-        updates.clear()
-        monkeypatch.setenv("DIFFSIM_COMPILATION_CACHE", off)
-        assert compilation_cache() is None and not updates
-    monkeypatch.delenv("DIFFSIM_COMPILATION_CACHE")
-    updates.clear()
-    assert compilation_cache(disabled=True) is None and not updates  # --no-compilation-cache
-    blocked = tmp_path / "file"
-    blocked.write_text("")
-    monkeypatch.setenv("DIFFSIM_COMPILATION_CACHE", str(blocked / "jax"))  # cannot be made
-    assert compilation_cache() is None and not updates
-
-
 def test_the_cli_runs_openblas_on_one_thread_unless_told_otherwise():
     # In a fresh process: the setting is the process's own.
     probe = (

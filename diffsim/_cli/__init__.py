@@ -1,8 +1,10 @@
 """The `diffsim` console script.
 
-Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)` and
-`run(args) -> int`; those modules import numpy, JAX and the science packages inside `run`, so
-`diffsim --help` and a subcommand load only what they need.
+Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)`,
+`run(args) -> int` and `COMPILES` (whether it runs JAX programs: those get the persistent
+compilation cache and `--no-compilation-cache`, `_cache.py`); those modules import numpy, JAX
+and the science packages inside `run`, so `diffsim --help` and a subcommand load only what
+they need.
 
 The core's own subcommands are listed here. The packages above the core (identify, tune)
 register theirs in the entry-point group `diffsim.commands` (pyproject.toml), so nothing under
@@ -17,6 +19,8 @@ import os
 import signal
 import sys
 import warnings
+
+from . import _cache
 
 GROUP = "diffsim.commands"
 
@@ -68,7 +72,9 @@ def _parser() -> argparse.ArgumentParser:
             continue  # a subcommand not built yet
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run, _flags=flags(p))
+        if module.COMPILES:
+            _cache.add_argument(p)
+        p.set_defaults(_run=module.run, _compiles=module.COMPILES, _flags=flags(p))
     return parser
 
 
@@ -99,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
 
     shown, warnings.showwarning = warnings.showwarning, show
     terminate = _on_sigterm()
+    if args._compiles:  # before the command's first compilation
+        _cache.compilation_cache(args.no_compilation_cache)
     try:
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values

@@ -14,6 +14,7 @@ import argparse
 import sys
 
 HELP = "write a recording's trial as CSV, or an identified model as MJCF, URDF or ranges"
+COMPILES = False  # no JAX programs: no compilation cache
 
 DESCRIPTION = """\
 Two inputs, told apart by their name:

@@ -7,6 +7,7 @@ import argparse
 import sys
 
 HELP = "import a CSV, TXT or MAT log or a ROS 2 bag into a recording (.mcap)"
+COMPILES = False  # no JAX programs: no compilation cache
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 HELP = "show the trials, rates, gaps and channel ranges of a recording (or a ROS 2 bag's topics)"
+COMPILES = False  # no JAX programs: no compilation cache
 
 GAP_FACTOR = 1.5  # a spacing above 1.5 x the median is a gap (a dropped sample at least)
 JITTER_TOLERANCE = 1e-3  # as diffsim.importers.clock: below it the clock is a grid

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 HELP = "simulate trials from a model file (synthetic data) or replay a recorded trial"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 TRIALS = ("chirp", "free_swing", "step", "sine", "walking")
 

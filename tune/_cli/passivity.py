@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 HELP = "passivity and coupled-stability limits and margins of PD gains (with a region plot)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 MAX_DELAY_SAMPLES = 1000
 
 

@@ -7,6 +7,7 @@ import argparse
 from .passivity import floats
 
 HELP = "tune PD / feed-forward / admittance gains through the simulator (passive, stable, robust)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 STRUCTURES = ("pd", "friction_feedforward", "admittance")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 HELP = "write a self-contained HTML report of an identified model (and its tuned gains)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
