@@ -121,6 +121,28 @@ def test_equal_fits_reuse_one_compiled_solve_and_report_every_iteration():
     assert costs[-1] == pytest.approx(first.cost)
 
 
+def test_a_solve_traces_the_trials_simulations_once(monkeypatch):
+    # Tracing every trial's simulation is a second of a cold fit: the solver's state shape and
+    # its loop body share one trace of the linearisation, and the residuals are not traced.
+    param, problems, layout, start = _two_trial_problem(substeps=3)  # no other test's shapes
+    x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
+    traced = {"linearise": 0, "residuals": 0}
+
+    def counting(name, f):
+        def counted(*args, **kwargs):
+            traced[name] += 1
+            return f(*args, **kwargs)
+
+        return counted
+
+    monkeypatch.setattr(S, "linearise", counting("linearise", S.linearise))
+    monkeypatch.setattr(O, "residuals", counting("residuals", O.residuals))
+    before = O.TRACES["solve"]
+    fit = O.fit_output_error(x0, param, problems, layout, max_steps=2)
+    assert O.TRACES["solve"] - before == 1 and fit.steps >= 1
+    assert traced == {"linearise": 1, "residuals": 0}
+
+
 def test_recovers_a_viscous_joint_from_a_noisy_chirp_with_honest_intervals():
     joint = ds.Joint(inertia=0.07, damping=0.4)
     chirp = _trial("chirp", "chirp", joint, ds.torque_chirp(duration=4.0, f1=10.0), 3)

@@ -78,16 +78,22 @@ def _solve(x0, param, problems, groups, layout: Layout, options: tuple, report: 
     max_steps, xtol, ftol, count, max_move = options  # arrays: traced, one compile for all
     n = x0.shape[0]
 
-    def linearise(x):
-        blocks = _shooting.linearise(x, param, problems, groups, layout)
-        cost, g, h = _shooting.normal_equations(blocks, n)
-        return cost, g, h, blocks
-
+    linearise = lambda x: _linearise(x, param, problems, groups, layout)  # noqa: E731
+    # No `residual_function`: optimistix only traces it for its shape, and tracing the
+    # residuals is tracing every trial's simulation once more (a second of a cold fit).
     return levenberg_marquardt(
         linearise, x0, residuals=count, max_steps=max_steps, xtol=xtol, ftol=ftol,
         progress=_tell if report else None, max_move=step_bound(param, n, max_move),
-        residual_function=lambda x: residuals(x, param, problems, layout),
     )  # fmt: skip
+
+
+@eqx.filter_jit
+def _linearise(x, param, problems, groups, layout: Layout):
+    """cost, g, H and the blocks at x. Jitted so that the solver's two uses (the state's shape
+    in `init`, the loop body) trace the simulations once: the second is a cache hit."""
+    blocks = _shooting.linearise(x, param, problems, groups, layout)
+    cost, g, h = _shooting.normal_equations(blocks, x.shape[0])
+    return cost, g, h, blocks
 
 
 @eqx.filter_jit
