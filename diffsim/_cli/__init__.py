@@ -106,9 +106,9 @@ def main(argv: list[str] | None = None) -> int:
 
     shown, warnings.showwarning = warnings.showwarning, show
     terminate = _on_sigterm()
-    if args._compiles:  # before the command's first compilation
-        _cache.compilation_cache(args.no_compilation_cache)
     try:
+        if args._compiles:  # before the command's first compilation (it imports JAX)
+            _cache.compilation_cache(args.no_compilation_cache)
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         say("error: ", e.render(args._flags))
