@@ -1,10 +1,10 @@
 """The `diffsim` console script.
 
 Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)`,
-`run(args) -> int` and `COMPILES` (whether it runs JAX programs: those get the persistent
-compilation cache and `--no-compilation-cache`, `_cache.py`); those modules import numpy, JAX
-and the science packages inside `run`, so `diffsim --help` and a subcommand load only what
-they need.
+`run(args) -> int` and `COMPILES` (whether it runs JAX programs, default False; those get the
+persistent compilation cache and `--no-compilation-cache`, `_cache.py`); those modules import
+numpy, JAX and the science packages inside `run`, so `diffsim --help` and a subcommand load
+only what they need.
 
 The core's own subcommands are listed here. The packages above the core (identify, tune)
 register theirs in the entry-point group `diffsim.commands` (pyproject.toml), so nothing under
@@ -73,9 +73,11 @@ def _parser() -> argparse.ArgumentParser:
             continue  # a subcommand not built yet
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        if module.COMPILES:
+        # A registered module without COMPILES runs no JAX program of its own (or predates it).
+        compiles = bool(getattr(module, "COMPILES", False))
+        if compiles:
             _cache.add_argument(p)
-        p.set_defaults(_run=module.run, _compiles=module.COMPILES, _flags=flags(p))
+        p.set_defaults(_run=module.run, _compiles=compiles, _flags=flags(p))
     return parser
 
 
