@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 HELP = "identify a joint's inertia, friction and gravity terms from recordings (.mcap)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -85,12 +86,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="SECONDS",
         help="the bootstrap's block length (default: each trial's HAC bandwidth)",
-    )
-    parser.add_argument(
-        "--no-compilation-cache",
-        action="store_true",
-        help="do not keep compiled programs between runs (also: DIFFSIM_COMPILATION_CACHE=0; "
-        "the cache is $XDG_CACHE_HOME/diffsim/jax, or DIFFSIM_COMPILATION_CACHE=DIR)",
     )
     parser.add_argument("-o", "--output", required=True, metavar="MODEL.json")
     parser.add_argument("--force", action="store_true", help="replace MODEL.json if it exists")
@@ -170,37 +165,6 @@ def _check_not_a_log(path) -> None:
         )
 
 
-def compilation_cache(disabled: bool = False) -> Path | None:
-    """The folder of JAX's persistent compilation cache for this run, set up (None: off).
-
-    A fit compiles its solver (seconds on a small CPU) for every new shape of the data; the
-    cache keeps the compiled programs, so a later run on recordings of the same lengths skips
-    compilation. DIFFSIM_COMPILATION_CACHE=0 (or `disabled`) turns it off; =DIR moves it
-    from $XDG_CACHE_HOME/diffsim/jax (~/.cache/diffsim/jax). A folder that cannot be made
-    leaves it off (the run is only slower). Nothing is evicted (a bound on its size needs the
-    `filelock` package); a Stribeck fit adds some 0.2 MB, and the folder may be deleted.
-    """
-    import jax
-
-    setting = os.environ.get("DIFFSIM_COMPILATION_CACHE", "")
-    if disabled or setting.lower() in ("0", "off", "false", "no"):
-        return None
-    if setting and setting.lower() not in ("1", "on", "true", "yes"):
-        folder = Path(setting).expanduser()
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        folder = Path(base) / "diffsim" / "jax"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return None
-    jax.config.update("jax_compilation_cache_dir", str(folder))
-    # Every program, not only those over a second: a fit compiles some 20, most of them small.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return folder
-
-
 def single_threaded_blas() -> bool:
     """Run the OpenBLAS of numpy and scipy (their wheels' own copies) on one thread, unless
     OPENBLAS_NUM_THREADS says how many; returns whether it did.
@@ -236,65 +200,66 @@ def run(args: argparse.Namespace) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    compilation_cache(args.no_compilation_cache)
     single_threaded_blas()
 
     from rich.console import Console
 
+    from diffsim._cli._parse import parse_assignments, parse_bounds, parse_steps, parse_window
     from diffsim._cli._rate import check_seed
     from diffsim._cli._text import markup, printable
     from diffsim._files import check_writable, output_set, write_json
-    from identify import FitOptions, identify, result_document
-    from identify._data import parse_window
-    from identify._parameters import check_physical, parse_assignments, parse_bounds
+    from identify import FitOptions, SamplerOptions, identify, result_document
+    from identify._data import check_window
+    from identify._parameters import check_physical
 
     check_writable(args.output, force=args.force)  # before any work
     check_seed(args.seed)
     request = None
     if args.mcmc or args.resume:
-        from identify.bayes._posterior import mcmc_request
+        from identify.bayes._request import mcmc_request
 
+        sampler = SamplerOptions(
+            walkers=args.walkers, steps=parse_steps(args.steps), seed=args.seed
+        )
         request = mcmc_request(
             args.output,
-            walkers=args.walkers,
-            steps=args.steps,
-            seed=args.seed,
+            options=sampler,
             priors=args.priors,
             resume=args.resume,
             force=args.force,
         )
-    fix = parse_assignments(args.fix, "--fix")
+    fix = parse_assignments(args.fix, "fix")
     bounds = parse_bounds(args.bounds)
-    start = parse_assignments(args.start, "--start")
-    _flags(lambda: check_physical(fix, bounds))  # before reading any recording
-    options = _flags(lambda: FitOptions(substeps=args.substeps, multistart=args.multistart))
+    start = parse_assignments(args.start, "start")
+    check_physical(fix, bounds)  # before reading any recording
+    options = FitOptions(substeps=args.substeps, multistart=args.multistart)
     window = parse_window(args.window)
+    if window is not None:
+        check_window(*window)
     trials = _trials(args.recordings, args.trial, args.joint)
     validate = _trials(args.validate, None, args.joint)
     console = Console(stderr=True)
     with console.status("identifying") as status:
-        result = _flags(
-            lambda: identify(
-                trials,
-                friction=args.friction,
-                fix=fix,
-                bounds=bounds,
-                start=start,
-                validate=validate,
-                window=window,
-                delay=args.delay,
-                options=options,
-                bootstrap=args.bootstrap,
-                bootstrap_block=args.bootstrap_block,
-                seed=args.seed,
-                progress=lambda stage: status.update(markup(stage)),
-            )
+        result = identify(
+            trials,
+            friction=args.friction,
+            fix=fix,
+            bounds=bounds,
+            start=start,
+            validate=validate,
+            window=window,
+            delay=args.delay,
+            options=options,
+            bootstrap=args.bootstrap,
+            bootstrap_block=args.bootstrap_block,
+            seed=args.seed,
+            progress=lambda stage: status.update(markup(stage)),
         )
     document = result_document(result)
     with output_set():  # the samples, then MODEL.json: renamed together once both are written
         if request is not None:
             from diffsim._cli._progress import chain_bar
-            from identify.bayes._posterior import sample_for_model
+            from identify.bayes._request import sample_for_model
 
             try:
                 with chain_bar(console, console.is_terminal) as progress:
@@ -433,25 +398,3 @@ def _posterior_summary(console, document) -> None:
         f"coordinate; 50 are needed for reliable estimates); "
         + ("converged" if mcmc["converged"] else "NOT converged: see the warnings")
     )
-
-
-# The library names its arguments; the CLI's messages name the flags that set them.
-_FLAGS = {"start": "--start", "multistart": "--multistart", "substeps": "--substeps",
-          "bootstrap_block": "--bootstrap-block", "bootstrap": "--bootstrap",
-          "friction": "--friction", "delay": "--delay", "fix": "--fix", "bounds": "--bounds"}  # fmt: skip
-
-
-def _flags(call):
-    """`call()`, its `InputError` reworded to name the flag where it names an argument."""
-    from diffsim._errors import InputError
-
-    try:
-        return call()
-    except InputError as e:
-        text = str(e)
-        for name, flag in _FLAGS.items():
-            text = text.replace(f" with {name}:", f" with {flag}:")
-        head, _, rest = text.partition(" ")
-        if head in _FLAGS:
-            text = f"{_FLAGS[head]} {rest}"
-        raise InputError(text) from None

@@ -94,7 +94,7 @@ def test_infeasible_velocity_limit_exits_3_with_one_line(tmp_path, capsys):
 
 
 def test_the_reports_region_is_the_passivity_commands_for_a_geared_model(tmp_path, capsys):
-    from tune.report._sections import regions_loop
+    from tune.report._gains import regions_loop
 
     model = _model(tmp_path, gear_ratio=10.0, motor_inertia=1e-4, motor_damping=2e-3, delay=1)
     document = json.loads(model.read_text())

@@ -8,6 +8,7 @@ import sys
 from .passivity import floats
 
 HELP = "tune PD / feed-forward / admittance gains through the simulator (passive, stable, robust)"
+COMPILES = True  # runs JAX programs: the persistent compilation cache (diffsim/_cli/_cache.py)
 
 # Exit codes: 0 gains found that meet every constraint; 2 bad input; 3 infeasible (no gains
 # found that meet every constraint: one line names the worst one).
