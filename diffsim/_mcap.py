@@ -17,23 +17,24 @@ section and the summary): a corrupt file is an `InputError`, never a silently wr
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import struct
 import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.records import Channel as McapChannel
 from mcap.records import Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ._errors import InputError, found
 from ._files import atomic_open, parse_json
+from ._mcap_chunks import chunk_records
+from ._mcap_samples import Samples, properties
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 
 FORMAT = "diffsim.recording"
@@ -44,6 +45,8 @@ _TOPIC_PREFIX = "/trials/"
 _MAGIC = b"\x89MCAP0\r\n"
 _MAGIC_AND_CRC = 8 + 4  # the file ends with the footer's summary CRC, then the 8-byte magic
 _CHUNK_SIZE = 4 * 1024 * 1024  # a few chunks per long trial: fewer CRC/compression calls
+_ROWS = 65536  # samples written per block: memory does not grow with the trial
+_RECORD_LIMIT = 256 * 2**20  # bytes of one top-level record the reader may load (a chunk)
 
 
 def _compression() -> CompressionType:
@@ -154,18 +157,21 @@ def _write_trial(writer: Writer, trial: Trial, document: dict[str, str], offset:
         topic=document["topic"], message_encoding="json", schema_id=schema_id
     )
     keys = ["t", *trial.channels]
-    # tolist() gives Python floats, whose repr (what json writes) reads back to the same bits.
-    columns = [trial.time.tolist(), *(c.values.tolist() for c in trial.channels.values())]
-    encode = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
-    for sequence, row in enumerate(zip(*columns, strict=True)):
-        ns = round((row[0] - offset) * 1e9)
-        writer.add_message(
-            channel_id=channel_id,
-            log_time=ns,
-            publish_time=ns,
-            sequence=sequence,
-            data=encode(dict(zip(keys, row, strict=True))).encode(),
-        )
+    # `%r` of a Python float is what json writes (its repr), which reads back to the same bits;
+    # keys as json escapes them ("%" doubled for the template).
+    template = "{" + ",".join(json.dumps(k).replace("%", "%%") + ":%r" for k in keys) + "}"
+    arrays = [trial.time, *(c.values for c in trial.channels.values())]
+    for start in range(0, trial.time.size, _ROWS):  # Python floats for one block at a time
+        columns = [a[start : start + _ROWS].tolist() for a in arrays]
+        for sequence, row in enumerate(zip(*columns, strict=True), start=start):
+            ns = round((row[0] - offset) * 1e9)
+            writer.add_message(
+                channel_id=channel_id,
+                log_time=ns,
+                publish_time=ns,
+                sequence=sequence,
+                data=(template % row).encode(),
+            )
     writer.add_metadata(_TRIAL_PREFIX + trial.name, document)
 
 
@@ -181,19 +187,24 @@ def read_recording(path: str | os.PathLike) -> Recording:
     """
     path = Path(path)
     try:
-        data = path.read_bytes()
+        f = open(path, "rb")  # noqa: SIM115 (closed below; read as a stream, never whole)
     except OSError as e:
         raise InputError(f"cannot read: {e.strerror}", path=path) from None
-    if len(data) < 2 * len(_MAGIC) + 29 or data[: len(_MAGIC)] != _MAGIC or data[-8:] != _MAGIC:
-        raise InputError(
-            "not a readable MCAP file (corrupt or truncated?): it does not begin and end "
-            "with the MCAP magic bytes",
-            path=path,
-        )
-    footer = _footer(data, path)
-    _check_framing(data, path)
-    _check_summary_crc(data, footer, path)
-    return _recording(_records(data, path), path)
+    with f:
+        size = os.fstat(f.fileno()).st_size
+        head = f.read(len(_MAGIC))
+        f.seek(max(0, size - len(_MAGIC)))
+        if size < 2 * len(_MAGIC) + 29 or head != _MAGIC or f.read() != _MAGIC:
+            raise InputError(
+                "not a readable MCAP file (corrupt or truncated?): it does not begin and end "
+                "with the MCAP magic bytes",
+                path=path,
+            )
+        footer = _footer(f, size, path)
+        _check_framing(f, size, path)
+        _check_summary_crc(f, size, footer, path)
+        f.seek(0)
+        return _recording(_records(f, size, path), path)
 
 
 # What a file may make us inflate: a recording of floats compresses a few times, a zip bomb a
@@ -203,12 +214,13 @@ _INFLATE_RATIO = 100  # x the file's size, above the floor
 MAX_MESSAGES = 10**8  # samples of all trials together, as `diffsim simulate` makes at most
 
 
-def _records(data: bytes, path: Path) -> Iterator:
-    """Every record of the file, chunks opened (their inflated size bounded first), with each
-    CRC checked; a generator, so that a record is dropped once the reader has used it."""
-    limit, inflated = max(_INFLATE_FLOOR, _INFLATE_RATIO * len(data)), 0
+def _records(f: BinaryIO, size: int, path: Path) -> Iterator:
+    """Every record of the file, chunks opened (their inflated size bounded first, and by the
+    bytes actually inflated), with each CRC checked; a generator, so that a record is dropped
+    once the reader has used it."""
+    limit, inflated = max(_INFLATE_FLOOR, _INFLATE_RATIO * size), 0
     footers, data_end = 0, False
-    reader = StreamReader(io.BytesIO(data), validate_crcs=True, emit_chunks=True)
+    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=_RECORD_LIMIT)
     try:
         for record in reader.records:
             if isinstance(record, Chunk):
@@ -216,10 +228,10 @@ def _records(data: bytes, path: Path) -> Iterator:
                 if inflated > limit:
                     raise InputError(
                         f"its chunks inflate to more than {limit / 2**20:.0f} MiB, over "
-                        f"{_INFLATE_RATIO} x the file's {len(data)} bytes: a compression bomb?",
+                        f"{_INFLATE_RATIO} x the file's {size} bytes: a compression bomb?",
                         path=path,
                     )
-                yield from breakup_chunk(record, validate_crc=True)
+                yield from chunk_records(record)
                 continue
             footers += isinstance(record, Footer)
             data_end |= isinstance(record, DataEnd)
@@ -241,14 +253,15 @@ def _records(data: bytes, path: Path) -> Iterator:
         raise InputError("corrupt MCAP file: no DataEnd record", path=path)
 
 
-def _check_framing(data: bytes, path: Path) -> None:
+def _check_framing(f: BinaryIO, size: int, path: Path) -> None:
     # The reader trusts a record's fields over its length prefix, and the DataEnd record's own
     # prefix lies outside every CRC; walking the top-level lengths catches a flip there too.
-    position, end = len(_MAGIC), len(data) - len(_MAGIC)
+    position, end = len(_MAGIC), size - len(_MAGIC)
     while position + 9 <= end:  # opcode (1 byte) and length (8)
-        (length,) = struct.unpack_from("<Q", data, position + 1)
+        f.seek(position + 1)
+        (length,) = struct.unpack("<Q", f.read(8))
         position += 1 + 8 + length
-    if position != end or data[-len(_MAGIC) :] != _MAGIC:
+    if position != end:
         raise InputError("corrupt MCAP file: record lengths do not add up", path=path)
 
 
@@ -256,25 +269,31 @@ def _why(error: Exception) -> str:
     return str(error) or type(error).__name__
 
 
-def _footer(data: bytes, path: Path) -> Footer:
+def _footer(f: BinaryIO, size: int, path: Path) -> Footer:
     """The footer record, which ends every complete MCAP file just before its magic: opcode
     0x02, length 20, summary start, summary offset start (u64 each) and summary CRC (u32)."""
-    at = len(data) - len(_MAGIC) - 29
-    if at < len(_MAGIC) or data[at] != 0x02 or struct.unpack_from("<Q", data, at + 1)[0] != 20:
+    at = size - len(_MAGIC) - 29
+    f.seek(max(0, at))
+    data = f.read(29)
+    if at < len(_MAGIC) or data[0] != 0x02 or struct.unpack_from("<Q", data, 1)[0] != 20:
         raise InputError("not a readable MCAP file (corrupt or truncated?): no footer", path=path)
-    start, offset_start, crc = struct.unpack_from("<QQI", data, at + 9)
+    start, offset_start, crc = struct.unpack_from("<QQI", data, 9)
     return Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc)
 
 
-def _check_summary_crc(data: bytes, footer: Footer, path: Path) -> None:
+def _check_summary_crc(f: BinaryIO, size: int, footer: Footer, path: Path) -> None:
     # The stream reader checks the data section; the summary (indexes, statistics) has its own
     # CRC in the footer, which it leaves alone. A flipped bit there is still a corrupt file.
     if footer.summary_crc == 0 or footer.summary_start == 0:
         return
-    end = len(data) - _MAGIC_AND_CRC
+    end = size - _MAGIC_AND_CRC
     if not 0 < footer.summary_start <= end:
         raise InputError("corrupt MCAP footer (summary offset out of range)", path=path)
-    if zlib.crc32(data[footer.summary_start : end]) != footer.summary_crc:
+    f.seek(footer.summary_start)
+    crc, left = 0, end - footer.summary_start
+    while left > 0 and (piece := f.read(min(left, 1 << 20))):
+        crc, left = zlib.crc32(piece, crc), left - len(piece)
+    if crc != footer.summary_crc:
         raise InputError("corrupt MCAP file: summary CRC mismatch", path=path)
 
 
@@ -282,7 +301,7 @@ def _recording(records: Iterable, path: Path) -> Recording:
     metadata: dict[str, dict[str, str]] = {}
     schemas: dict[int, Schema] = {}
     channels: dict[int, McapChannel] = {}
-    messages: dict[int, list[bytes]] = {}
+    messages: dict[int, Samples] = {}
     count = 0
     for r in records:
         if isinstance(r, Metadata):
@@ -292,7 +311,9 @@ def _recording(records: Iterable, path: Path) -> Recording:
         elif isinstance(r, McapChannel):
             channels[r.id] = r
         elif isinstance(r, Message):
-            messages.setdefault(r.channel_id, []).append(r.data)
+            if r.channel_id not in messages:
+                messages[r.channel_id] = Samples(properties(r.channel_id, channels, schemas))
+            messages[r.channel_id].add(r.data)
             count += 1
             if count > MAX_MESSAGES:
                 raise InputError(
@@ -384,15 +405,15 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
             raise InputError(
                 f"{where}: unknown {what} {value!r} (known: {', '.join(known)})", path=path
             )
-    rows = messages.get(channel.id, [])
-    if len(rows) != samples:
-        raise InputError(f"{where}: {len(rows)} messages, metadata says {samples}", path=path)
+    rows = messages.get(channel.id, Samples([]))
+    if rows.count != samples:
+        raise InputError(f"{where}: {rows.count} messages, metadata says {samples}", path=path)
     if samples < 2:
         raise InputError(f"{where}: {samples} sample(s); a trial needs 2", path=path)
     missing = [r for r in roles if not isinstance(units, dict) or r not in units]
     if missing:
         raise InputError(f"{where}, channel {missing[0]!r}: no unit in the metadata", path=path)
-    columns = _columns(rows, ["t", *roles], where, path)
+    columns = rows.columns(["t", *roles], where, path)
     _check_time(columns[0], where, path)
     return Trial(
         name=name,
@@ -416,40 +437,6 @@ def _check_schema(schema, channel, keys: list[str], where: str, path: Path) -> N
             f"{where}: schema has properties {sorted(properties)}, expected {sorted(keys)}",
             path=path,
         )
-
-
-def _columns(rows: list[bytes], keys: list[str], where: str, path: Path) -> list[np.ndarray]:
-    # Straight into one float64 table: a list of Python lists of floats for 10 M rows would
-    # take gigabytes.
-    table = np.empty((len(rows), len(keys)), dtype=np.float64)
-    for k, row in enumerate(rows):
-        try:
-            sample = json.loads(row)
-            values = [sample[key] for key in keys]
-        except KeyError as e:
-            raise InputError(
-                f"{where}, sample {k}: no {e.args[0]!r} in the message", path=path
-            ) from None
-        except (TypeError, ValueError, RecursionError) as e:
-            raise InputError(f"{where}, sample {k}: bad message: {_why(e)}", path=path) from None
-        if not all(type(v) in (float, int) for v in values):  # bool is not a number here
-            raise InputError(
-                f"{where}, sample {k}: a value is not a number: {found(values)}", path=path
-            )
-        try:
-            table[k] = values
-        except OverflowError:  # an integer past 1e308
-            raise InputError(f"{where}, sample {k}: a value is out of range", path=path) from None
-    columns = list(table.T)
-    # JSON from other writers may hold NaN or Infinity, which json.loads accepts.
-    for key, column in zip(keys, columns, strict=True):
-        bad = np.flatnonzero(~np.isfinite(column))
-        if bad.size:
-            raise InputError(
-                f"{where}, channel {key!r}, sample {bad[0]}: {column[bad[0]]} is not finite",
-                path=path,
-            )
-    return columns
 
 
 def _check_time(time: np.ndarray, where: str, path: Path) -> None:

@@ -1,2 +1,3 @@
-"""Readers of logs made by other software (ROS 2 bags) and the channel-spec syntax they share
-with the CSV, TXT and MAT readers of `diffsim._importers`."""
+"""The readers of `diffsim._importers`: delimited text (`text`), MAT files (`mat`), ROS 2 bags
+(`ros2`), the channel-spec syntax they share (`sources`) and the checks of a log's clock
+(`clock`)."""

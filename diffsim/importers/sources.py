@@ -11,6 +11,7 @@ SCALE * factor(UNIT), e.g. `torque=vir*gtau` (EMPS: volts times N/V) or
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 
 from .._errors import InputError
@@ -87,3 +88,10 @@ def parse_channel(text: str, *, joint: str = "rotary") -> ChannelSpec:
                 f"(SI: {expected})"
             )
     return ChannelSpec(text, role, source, scale, unit)
+
+
+def finite_scale(value: float, text: str, role: str, path) -> float:
+    """`value`, the scale `text` of `role`, if finite; else `InputError`."""
+    if not math.isfinite(value):
+        raise InputError(f"{role}: scale {text!r} is not finite", path=path)
+    return value
