@@ -163,19 +163,20 @@ def _remove_stale_temporaries(path: Path) -> None:
                 leftover.unlink()
 
 
-def jsonable(value: Any) -> Any:
-    """Plain JSON types (numpy scalars unwrapped); non-finite floats become None (JSON has
-    neither NaN nor inf)."""
+def jsonable(value: Any, *, strict: bool = False) -> Any:
+    """Plain JSON types (numpy scalars unwrapped). Non-finite floats become None (JSON has
+    neither NaN nor inf), unless `strict`: then they stay floats, for `write_json` to refuse
+    naming the field, so that a number gone wrong is never written as a silent null."""
     if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v, strict=strict) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
+        return [jsonable(v, strict=strict) for v in value]
     if isinstance(value, bool | np.bool_):
         return bool(value)
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
+        return float(value) if strict or math.isfinite(value) else None
     return value
 
 

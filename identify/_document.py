@@ -66,7 +66,28 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         document["frequency_response"] = result.frequency_response
     if result.controller is not None:
         document["controller"] = result.controller
-    return jsonable(document)
+    return jsonable(_undefined_as_null(document), strict=True)
+
+
+def _undefined_as_null(node: Any) -> Any:
+    """`node` with null for the numbers the document itself says are undefined: the metrics of
+    a run that diverged (beside its `diverged_at`) and a Ljung-Box test of residuals too short
+    or all zero. Any other NaN or inf is a number gone wrong: it stays, and `write_json`
+    refuses it naming the field (exit 2), where a null would hide it."""
+    if isinstance(node, list | tuple):
+        return [_undefined_as_null(v) for v in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: _undefined_as_null(v) for k, v in node.items()}
+    if "diverged_at" in out:
+        out.update({k: None for k, v in out.items() if k != "diverged_at" and _nan(v)})
+    if isinstance(out.get("ljung_box"), dict):
+        out["ljung_box"] = {k: None if _nan(v) else v for k, v in out["ljung_box"].items()}
+    return out
+
+
+def _nan(value: Any) -> bool:
+    return isinstance(value, float | np.floating) and not np.isfinite(value)
 
 
 IDENTIFIABLE_CORRELATION = 0.99
