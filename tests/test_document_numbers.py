@@ -39,7 +39,7 @@ def test_jsonable_keeps_a_nan_when_strict_and_write_json_refuses_it(tmp_path):
 def test_only_the_numbers_the_document_explains_become_null():
     document = {
         "adequacy": {"runs": [{"rmse": math.nan, "fit_percent": math.nan, "diverged_at": 0.5}]},
-        "trials": [{"metrics": {"rmse": 0.1, "ljung_box": {"statistic": math.nan, "p_value": math.nan}}}],  # fmt: skip
+        "trials": [{"metrics": {"ljung_box": {"statistic": math.nan, "p_value": math.nan}}}],
         "validation": {"rmse": math.nan},
     }
     out = jsonable(_undefined_as_null(document), strict=True)
