@@ -33,7 +33,7 @@ from mcap.writer import CompressionType, Writer
 
 from ._errors import InputError, found
 from ._files import atomic_open, parse_json
-from ._mcap_chunks import chunk_records
+from ._mcap_chunks import INFLATE_RATIO, RECORD_LIMIT, chunk_records, inflate_limit
 from ._mcap_samples import Samples, properties
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 
@@ -46,7 +46,6 @@ _MAGIC = b"\x89MCAP0\r\n"
 _MAGIC_AND_CRC = 8 + 4  # the file ends with the footer's summary CRC, then the 8-byte magic
 _CHUNK_SIZE = 4 * 1024 * 1024  # a few chunks per long trial: fewer CRC/compression calls
 _ROWS = 65536  # samples written per block: memory does not grow with the trial
-_RECORD_LIMIT = 256 * 2**20  # bytes of one top-level record the reader may load (a chunk)
 
 
 def _compression() -> CompressionType:
@@ -207,10 +206,6 @@ def read_recording(path: str | os.PathLike) -> Recording:
         return _recording(_records(f, size, path), path)
 
 
-# What a file may make us inflate: a recording of floats compresses a few times, a zip bomb a
-# thousand times and more. Checked from each chunk's header before it is decompressed.
-_INFLATE_FLOOR = 256 * 2**20  # bytes, whatever the file's size
-_INFLATE_RATIO = 100  # x the file's size, above the floor
 MAX_MESSAGES = 10**8  # samples of all trials together, as `diffsim simulate` makes at most
 
 
@@ -218,9 +213,9 @@ def _records(f: BinaryIO, size: int, path: Path) -> Iterator:
     """Every record of the file, chunks opened (their inflated size bounded first, and by the
     bytes actually inflated), with each CRC checked; a generator, so that a record is dropped
     once the reader has used it."""
-    limit, inflated = max(_INFLATE_FLOOR, _INFLATE_RATIO * size), 0
+    limit, inflated = inflate_limit(size), 0
     footers, data_end = 0, False
-    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=_RECORD_LIMIT)
+    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_LIMIT)
     try:
         for record in reader.records:
             if isinstance(record, Chunk):
@@ -228,7 +223,7 @@ def _records(f: BinaryIO, size: int, path: Path) -> Iterator:
                 if inflated > limit:
                     raise InputError(
                         f"its chunks inflate to more than {limit / 2**20:.0f} MiB, over "
-                        f"{_INFLATE_RATIO} x the file's {size} bytes: a compression bomb?",
+                        f"{INFLATE_RATIO} x the file's {size} bytes: a compression bomb?",
                         path=path,
                     )
                 yield from chunk_records(record)

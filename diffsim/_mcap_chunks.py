@@ -11,14 +11,27 @@ more than that, and a frame that inflates to any other size is a corrupt file.
 from __future__ import annotations
 
 import io
+import os
 import zlib
 from collections.abc import Iterator
+from typing import BinaryIO
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import StreamReader
 
 _PIECE = 1 << 20  # bytes inflated at a time
+# What a file may make us inflate: a recording of floats compresses a few times, a zip bomb a
+# thousand times and more.
+INFLATE_FLOOR = 256 * 2**20  # bytes, whatever the file's size
+INFLATE_RATIO = 100  # x the file's size, above the floor
+RECORD_LIMIT = 256 * 2**20  # bytes of one top-level record a reader may load (a chunk)
+
+
+def inflate_limit(size: int) -> int:
+    """Bytes all chunks of a file of `size` bytes may inflate to together."""
+    return max(INFLATE_FLOOR, INFLATE_RATIO * size)
 
 
 class ChunkError(ValueError):
@@ -40,6 +53,24 @@ def chunk_records(chunk: Chunk) -> Iterator[Schema | Channel | Message]:
             yield readers[opcode](stream)
         else:
             stream.read(length)
+
+
+def check_chunks(f: BinaryIO) -> None:
+    """`ChunkError` unless every chunk of the MCAP file `f` inflates to its declared size and
+    all together to at most `inflate_limit` of the file's size: run first by readers that
+    decompress with mcap's own, unbounded code (the ROS 2 bag reader). Leaves `f` at 0."""
+    f.seek(0)
+    limit, total = inflate_limit(os.fstat(f.fileno()).st_size), 0
+    for record in StreamReader(f, emit_chunks=True, record_size_limit=RECORD_LIMIT).records:
+        if isinstance(record, Chunk):
+            total += record.uncompressed_size
+            if total > limit:
+                raise ChunkError(
+                    f"its chunks inflate to more than {limit / 2**20:.0f} MiB, over "
+                    f"{INFLATE_RATIO} x the file's size: a compression bomb?"
+                )
+            inflate(record)
+    f.seek(0)
 
 
 def inflate(chunk: Chunk) -> bytes:

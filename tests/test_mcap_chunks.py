@@ -99,3 +99,23 @@ def test_a_recording_with_a_bomb_chunk_is_refused_in_bounded_memory(tmp_path, mo
     with pytest.raises(InputError, match=r"holds more than \d+ bytes, its record says"):
         read_recording(out)
     assert _peak(lambda: read_recording(out)) < 8 * 2**20
+
+
+def test_a_ros2_bag_with_a_bomb_chunk_is_refused_before_mcaps_reader(tmp_path, monkeypatch):
+    # mcap's own reader (the bag importer's) would inflate the 50 MB; the bound comes first.
+    from tests import make_ros2_bag
+
+    compress = zstandard.compress
+    monkeypatch.setattr(mcap.writer.zstandard, "compress", lambda d: compress(d + bytes(_BIG)))
+    bag = make_ros2_bag.write_bag(tmp_path / "bag.mcap")
+    monkeypatch.undo()
+    argv = ["position=/joint_states.position[knee]"]
+    with pytest.raises(InputError, match=r"holds more than \d+ bytes, its record says"):
+        diffsim_import(bag, argv)
+    assert _peak(lambda: diffsim_import(bag, argv)) < 8 * 2**20
+
+
+def diffsim_import(path, channels):
+    from diffsim._importers import import_log
+
+    return import_log(path, kind="chirp", channels=channels)

@@ -31,10 +31,15 @@ class ResampledWarning(UserWarning):
 
 
 def _reader(stream, path: Path):
+    """mcap's reader, once every chunk is known to inflate to its declared size (mcap's own
+    decompression trusts the compressed frame: a bomb would take the memory)."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    from .._mcap_chunks import check_chunks
+
     try:
+        check_chunks(stream)
         return make_reader(stream, decoder_factories=[DecoderFactory()])
     except Exception as e:  # noqa: BLE001 (the mcap library raises many types, all meaning one thing)
         raise InputError(f"not a readable MCAP file: {e}", path=path) from None
@@ -73,6 +78,8 @@ def is_ros2(path: Path) -> bool:
     what is wrong)."""
     from mcap.reader import make_reader
 
+    from .._mcap_chunks import check_chunks
+
     def ros2(schema, channel) -> bool:
         return (
             schema is not None
@@ -88,7 +95,8 @@ def is_ros2(path: Path) -> bool:
                 return any(
                     ros2(summary.schemas.get(c.schema_id), c) for c in summary.channels.values()
                 )
-            for schema, channel, _ in reader.iter_messages(log_time_order=False):
+            check_chunks(f)  # before mcap's own decompression of the first chunk
+            for schema, channel, _ in make_reader(f).iter_messages(log_time_order=False):
                 return ros2(schema, channel)
     except Exception:  # noqa: BLE001 (not readable as MCAP)
         return False
