@@ -258,6 +258,28 @@ def mcap_bombs():
             writer.add_message(cid, 0, b"", 0, 0)
         writer.finish()
     attack(f"10 M tiny messages ({f.stat().st_size / 1e3:.0f} KB)", f"inspect {f}", 2)
+    lying_frames()
+
+
+def lying_frames():
+    """Chunks whose zstd frame holds 50 MB more than their chunk record declares (the record's
+    size and CRC are the true ones): mcap's own reader inflates what the frame holds."""
+    import mcap.writer
+    import zstandard
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import make_ros2_bag
+
+    compress = zstandard.compress
+    mcap.writer.zstandard.compress = lambda d: compress(d + bytes(50 * 10**6))
+    try:
+        rec = recording(W / "lying.mcap")
+        bag = make_ros2_bag.write_bag(W / "lying_bag.mcap")
+    finally:
+        mcap.writer.zstandard.compress = compress
+    attack("zstd frame holding 50 MB over its chunk's size", f"inspect {rec}", 2, refused("holds more than"))  # fmt: skip
+    attack("ROS 2 bag: zstd frame over its chunk's size", f"import {bag} -o {W / 'b.mcap'} --kind chirp --channel position=/joint_states.position[knee]", 2, refused("holds more than"), [W / "b.mcap"])  # fmt: skip
+    attack("ROS 2 bag bomb, inspect", f"inspect {bag}", 2, refused("holds more than"))
 
 
 def run(only: str | None) -> int:
