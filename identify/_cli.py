@@ -318,7 +318,9 @@ def run(args: argparse.Namespace) -> int:
     for warning in result.warnings:
         print(f"diffsim identify: warning: {printable(warning)}", file=sys.stderr)
     # Last: the optimiser's status and the model's adequacy, never "converged" alone.
-    out.print(f"{result.status} ({result.wall_time:.1f} s)", highlight=False, soft_wrap=True)
+    out.print(
+        markup(f"{result.status} ({result.wall_time:.1f} s)"), highlight=False, soft_wrap=True
+    )
     return 0
 
 
