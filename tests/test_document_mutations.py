@@ -6,7 +6,11 @@ negative numbers, deep nesting, a path for a file name) and the report must exit
 with one line naming the file: never a traceback, never "internal error" (exit 1). Before the
 schemas, 64 of 341 such mutations crashed the report (issue 20).
 
-Slow (a fit, a chain and a tuning first, then a report per example): `pytest -m slow`.
+Slow (a fit, a chain and a tuning first, then a report per example): `pytest -m slow`;
+`DIFFSIM_MUTATIONS=N` sets the examples of each test. The figures are built but not drawn to
+PNG (`_figures.png` stubbed): drawing was 21 of the 25 s a model report took under the
+profiler, and the crashes are in what the report computes and builds from the document; set
+`DIFFSIM_MUTATION_FIGURES=1` to draw them too.
 """
 
 from __future__ import annotations
@@ -35,6 +39,18 @@ def _cli(*argv) -> tuple[int, str]:
     with redirect_stdout(io.StringIO()), redirect_stderr(err):
         code = main([str(a) for a in argv])
     return code, err.getvalue()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _undrawn_figures():
+    if os.environ.get("DIFFSIM_MUTATION_FIGURES") == "1":
+        yield
+        return
+    import tune.report._figures
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tune.report._figures, "png", lambda figure, **_: b"")
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -88,15 +104,18 @@ def mutations(draw, document):
     if what == "delete" and isinstance(node, dict):
         del node[key]
     elif what == "nest":
-        node[key] = json.loads("[" * 2000 + "]" * 2000)
+        node[key] = _NEST  # written as 2 000 nested lists by _dump
     else:
         node[key] = draw(VALUES)
     return document, f"{what} {[*path, key]}"
 
 
+_NEST = "<2000 nested lists>"  # a marker: 2 000 levels would overflow json's own recursion
+
+
 def _dump(document) -> str:
     # Python's json writes NaN / Infinity and 400-digit ints, as a hostile writer would.
-    return json.dumps(document, default=str)
+    return json.dumps(document, default=str).replace(json.dumps(_NEST), "[" * 2000 + "]" * 2000)
 
 
 def _assert_one_line_or_ok(code, err, path):
@@ -107,14 +126,15 @@ def _assert_one_line_or_ok(code, err, path):
         assert len(errors) == 1 and err.rstrip("\n").splitlines()[-1] == errors[0], err
 
 
-SETTINGS = settings(
-    max_examples=int(os.environ.get("DIFFSIM_MUTATIONS", "120")),
-    deadline=None,
-    suppress_health_check=list(HealthCheck),
-)
+def _settings(examples: int):
+    return settings(
+        max_examples=int(os.environ.get("DIFFSIM_MUTATIONS", examples)),
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+    )
 
 
-@SETTINGS
+@_settings(120)
 @given(data=st.data())
 def test_mutated_models_are_reported_or_refused_in_one_line(documents, data, tmp_path_factory):
     document, what = data.draw(mutations(documents["model"]))
@@ -125,7 +145,7 @@ def test_mutated_models_are_reported_or_refused_in_one_line(documents, data, tmp
     _assert_one_line_or_ok(code, err, d / "m.json")
 
 
-@SETTINGS
+@_settings(60)  # a gains report computes its stability regions: 5 x a model report's time
 @given(data=st.data())
 def test_mutated_gains_are_reported_or_refused_in_one_line(documents, data, tmp_path_factory):
     document, what = data.draw(mutations(documents["gains"]))
