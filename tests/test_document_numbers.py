@@ -7,6 +7,7 @@ diverged run beside its `diverged_at`, a Ljung-Box test of too short residuals).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -69,7 +70,11 @@ def test_identify_exits_2_naming_a_metric_gone_wrong(tmp_path, monkeypatch):
     assert "m.json" in err and ".rmse is nan, not a finite number" in err, err
     assert not out.exists()
     monkeypatch.undo()
+    # The same fit with honest metrics is written, no null in it; the trial named with rich
+    # markup ("[/]" crashed identify's last line after MODEL.json was written).
+    trial = dataclasses.replace(recording.trials[0], name="chirp [/] \x1b[31m")
+    diffsim.write_recording(tmp_path / "c.mcap", diffsim.Recording((trial,)), force=True)
     code, err = _cli("identify", tmp_path / "c.mcap", "--friction", "viscous", "-o", out)
-    assert code == 0, err  # the same fit with honest metrics is written, no null in it
+    assert code == 0, err
     assert "null" not in out.read_text()
     assert json.loads(out.read_text())["trials"]
