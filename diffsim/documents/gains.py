@@ -24,7 +24,7 @@ VERSION = 1
 
 def _schema():
     from .._units import MAX_SAMPLE_RATE
-    from ._schema import ANY, MapOf, Number, Obj, String
+    from ._schema import ANY, MapOf, Maybe, Number, Obj, String
 
     gain = Obj({"value": Number(), "unit": String()}, ("value",))
     return Obj(
@@ -35,8 +35,9 @@ def _schema():
             "sample_rate": Number(1e-3, MAX_SAMPLE_RATE),
             "baseline": MapOf(gain),
             "constraints": MapOf(ANY),
-            "performance": MapOf(ANY),
-            "baseline_performance": MapOf(ANY),
+            # metric -> value (dict[str, float] in tune; null where a metric was undefined)
+            "performance": MapOf(Maybe(Number())),
+            "baseline_performance": MapOf(Maybe(Number())),
         }
     )
 

@@ -264,6 +264,18 @@ def _report_schema():
         ("name",),
     )
     band = Columns(("time", "q05", "q50", "q95"), {"draws": Number(0, integer=True)})
+    # What the report's chain paragraph prints (the chain's own diagnostics, always written by
+    # identify --mcmc): required, so that a mutated or hand-edited account is one line.
+    chain = {
+        "walkers": Number(2, integer=True),
+        "steps": Number(0, integer=True),
+        "burn_in": Number(0, integer=True),
+        "thin": Number(1, integer=True),
+        "samples": Number(0, integer=True),
+        "acceptance_fraction": Number(0, 1),
+        "steps_per_autocorrelation_time": Number(0),
+        "likelihood": Obj({"noise": String()}, ("noise",)),
+    }
     mcmc = Obj(
         {
             "warnings": ListOf(String()),
@@ -272,8 +284,9 @@ def _report_schema():
             "effective_sample_size": MapOf(number),
             "priors": MapOf(Obj({"distribution": String()})),
             "samples_file": String(file_name=True),
-            "burn_in": Number(0, integer=True),
-        }
+            **chain,
+        },
+        tuple(chain),
     )
     return Obj(
         {
