@@ -52,3 +52,13 @@ def test_a_performance_that_is_not_a_number_is_refused(section, value):
     gains[section]["cost"] = value  # found: "replace ['baseline_performance', 'cost']"
     with pytest.raises(InputError, match=rf"^{section}\.cost: expected a number"):
         check_gains(gains)
+
+
+@pytest.mark.parametrize("value", [None, "text", [1, 2], 5, {"verdict": 5}])
+def test_an_adequacy_that_is_not_an_object_with_a_text_verdict_is_refused(value):
+    document = model_document()
+    document["adequacy"] = {"verdict": "adequate"}
+    check_report_document(document)
+    document["adequacy"] = value  # found: "replace ['adequacy']" (None) -> AttributeError
+    with pytest.raises(InputError, match=r"^adequacy(\.verdict)?: expected"):
+        check_report_document(document)

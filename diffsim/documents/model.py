@@ -300,6 +300,7 @@ def _report_schema():
             "warnings": ListOf(String()),
             "notes": ListOf(String()),
             "mcmc": mcmc,
+            "adequacy": Obj({"verdict": String()}),
             "frequency_response": MapOf(Obj({"measured": ANY})),
             "optimiser": MapOf(ANY),
             "criteria": MapOf(Obj({k: Number() for k in ("aic", "bic")}, ("aic", "bic"))),
