@@ -1,8 +1,10 @@
 """The `diffsim` console script.
 
-Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)` and
-`run(args) -> int`; those modules import numpy, JAX and the science packages inside `run`, so
-`diffsim --help` and a subcommand load only what they need.
+Each subcommand lives in its own module exposing `HELP`, `add_arguments(parser)`,
+`run(args) -> int` and `COMPILES` (whether it runs JAX programs, default False; those get the
+persistent compilation cache and `--no-compilation-cache`, `_cache.py`); those modules import
+numpy, JAX and the science packages inside `run`, so `diffsim --help` and a subcommand load
+only what they need.
 
 The core's own subcommands are listed here. The packages above the core (identify, tune)
 register theirs in the entry-point group `diffsim.commands` (pyproject.toml), so nothing under
@@ -19,6 +21,7 @@ import sys
 import warnings
 
 from .._interrupt import Terminated, raise_terminated
+from . import _cache
 
 GROUP = "diffsim.commands"
 
@@ -70,7 +73,11 @@ def _parser() -> argparse.ArgumentParser:
             continue  # a subcommand not built yet
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run, _flags=flags(p))
+        # A registered module without COMPILES runs no JAX program of its own (or predates it).
+        compiles = bool(getattr(module, "COMPILES", False))
+        if compiles:
+            _cache.add_argument(p)
+        p.set_defaults(_run=module.run, _compiles=compiles, _flags=flags(p))
     return parser
 
 
@@ -102,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     shown, warnings.showwarning = warnings.showwarning, show
     terminate = _on_sigterm()
     try:
+        if args._compiles:  # before the command's first compilation (it imports JAX)
+            _cache.compilation_cache(args.no_compilation_cache)
         return int(args._run(args) or 0)
     except (InputError, SimulationError) as e:  # a diverged simulation: the model's values
         say("error: ", e.render(args._flags))
