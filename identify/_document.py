@@ -31,13 +31,12 @@ def result_document(result: IdentifyResult) -> dict[str, Any]:
         }
         if fit.bootstrap and name in fit.bootstrap:
             entry["bootstrap"] = dict(fit.bootstrap[name])
-            entry["ci95"] = list(fit.bootstrap[name]["ci95"])
+            boot = fit.bootstrap[name]
+            entry["ci95"] = list(boot.get("ci95_with_step_bias", boot["ci95"]))
         if name in fit.fixed:
             entry["fixed"] = True
         else:
-            entry["interval_method"] = (
-                "bootstrap" if "bootstrap" in entry else fit.uncertainty.get("estimator", "hac")
-            )
+            entry["interval_method"] = fit.uncertainty.get("estimator", "hac")
         if name in identifiable:
             entry["identifiable"] = identifiable[name]
         parameters[name] = entry

@@ -31,6 +31,7 @@ fitted) and scored with the same metrics.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 
@@ -53,6 +54,7 @@ from .bayes._log_posterior import FitProblem
 from .initial._frequency_response import fit_first_order, frequency_response
 from .initial._starts import DIP, NESTS, check_start, nested_start, start_values
 from .lsq import _bootstrap, _multistart
+from .lsq._covariance import with_step_bias
 from .lsq._output_error import Layout, TrialProblem, fit_output_error, split, trial_problem
 from .lsq._summary import check_finite, substep_check, summarise, trial_report
 
@@ -328,12 +330,27 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
 
 
 def _substeps(fit: ModelFit, setup: _Setup) -> ModelFit:
-    """The chosen fit's trial reports with the step's effect on them (`substep_check`)."""
+    """The chosen fit's trial reports with the step's effect on them (`substep_check`), and
+    its std and intervals widened by the step's bias (`_covariance.with_step_bias`)."""
     p = fit.problem
     options = setup.options
     at = fit_output_error(p.x, p.param, p.problems, p.layout, rtol=_FTOL,
                           atol=options.tolerance, max_steps=0)  # fmt: skip  # same program
-    return dataclasses.replace(fit, trials=substep_check(at, p, fit.trials, fit.std))
+    trials, bias = substep_check(at, p, fit.trials, fit.std)
+    std = dict(fit.std) | {n: with_step_bias(fit.std[n], abs(b)) for n, b in bias.items()}
+    boot = {}
+    for name, entry in (fit.bootstrap or {}).items():
+        value, (low, high) = fit.values[name], entry["ci95"]
+        b = abs(bias.get(name, 0.0))
+        boot[name] = dict(entry, ci95_with_step_bias=[value - math.hypot(value - low, b),
+                                                      value + math.hypot(high - value, b)])  # fmt: skip
+    uncertainty = dict(fit.uncertainty, estimator=fit.uncertainty["estimator"] + "+step_bias")
+    uncertainty["step_bias"] = bias
+    uncertainty["std"] = f"{uncertainty['std']}, with the step_bias in quadrature (Z95 s' = hypot(Z95 s, bias))"
+    uncertainty["std_before_step_bias"] = dict(fit.std)
+    return dataclasses.replace(
+        fit, trials=trials, std=std, uncertainty=uncertainty, bootstrap=boot or fit.bootstrap
+    )
 
 
 def _from_nested(solve, fit, param, start, nested: ModelFit, log: list):
@@ -395,4 +412,4 @@ def _validate(chosen: ModelFit, t: TrialData, setup: _Setup) -> dict:
     report = trial_report(t, problems[0], np.asarray(fit.blocks[0].position), parts[0])
     report.pop("_errors")
     problem = FitProblem(param, tuple(problems), layout, np.asarray(fit.x))
-    return substep_check(fit, problem, [report])[0]
+    return substep_check(fit, problem, [report])[0][0]

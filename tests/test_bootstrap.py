@@ -108,7 +108,7 @@ def bootstrapped(tmp_path_factory):
 
 def test_bootstrap_spread_matches_the_spread_over_noise_seeds_on_a_smooth_fit(bootstrapped):
     doc = bootstrapped
-    assert doc["uncertainty"]["estimator"] == "bootstrap"
+    assert doc["uncertainty"]["estimator"] == "bootstrap+step_bias"
     assert doc["uncertainty"]["bootstrap"]["replicates"] == REPLICATES
     assert doc["uncertainty"]["bootstrap"]["failed"] == 0
     assert np.array(doc["covariance"]).shape == (3, 3)  # Gauss-Newton, kept
@@ -122,10 +122,15 @@ def test_bootstrap_spread_matches_the_spread_over_noise_seeds_on_a_smooth_fit(bo
         spread = np.std([r.values[name] for r in seeds], ddof=1)
         assert abs(np.log(boot["std"] / spread)) < allowed, name
         assert abs(boot["bias"]) < 4 * spread / np.sqrt(REPLICATES), name  # smooth: none
-        assert entry["std"] == boot["std"] and entry["ci95"] == boot["ci95"]
+        # The reported std and interval: the bootstrap's and the step's bias in quadrature.
+        bias = doc["uncertainty"]["step_bias"][name]
+        assert entry["std"] == pytest.approx(np.hypot(boot["std"], bias / 1.959963984540054))
+        assert entry["ci95"] == boot["ci95_with_step_bias"]
+        assert entry["interval_method"] == "bootstrap+step_bias"
         lo, hi = entry["ci95"]
+        assert lo <= boot["ci95"][0] and boot["ci95"][1] <= hi
         # The basic interval is about the normal one (4 std wide, around the estimate).
-        assert (hi - lo) == pytest.approx(2 * 1.96 * boot["std"], rel=0.3)
+        assert (hi - lo) == pytest.approx(2 * 1.96 * entry["std"], rel=0.3)
         assert lo < entry["value"] < hi
         assert boot["corrected"] == pytest.approx(entry["value"] - boot["bias"], rel=1e-12)
 

@@ -137,3 +137,19 @@ def widened(hac: np.ndarray, jackknife: np.ndarray) -> np.ndarray:
     factor = np.ones_like(a)
     factor[ok] = np.sqrt(np.maximum(b[ok] / a[ok], 1.0))
     return hac * np.outer(factor, factor)
+
+
+Z95 = 1.959963984540054
+
+
+def with_step_bias(std: float, bias: float) -> float:
+    """A standard deviation whose 95 % interval also holds the simulation step's bias:
+    Z95 s' = sqrt((Z95 s)^2 + bias^2), the scatter's half-width and the bias (Richardson's
+    estimate, `_summary.substep_check`) in quadrature.
+
+    No resampling of one data set sees a bias that every sample shares, as a step's error is:
+    on data from an integrator that is not the fit's (tests/_karnopp_reference.py, 20 seeds)
+    the HAC and jackknife intervals held the Coulomb level in under half the seeds, and with
+    this term in nearly all, while on data from the fit's own integrator, where the step
+    makes no error, they widen 1.6-2.3x (benchmarks/RESULTS.md)."""
+    return math.hypot(std, bias / Z95)

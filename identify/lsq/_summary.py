@@ -173,30 +173,38 @@ def trial_report(t: TrialData, problem: TrialProblem, segments, z) -> dict:
     }
 
 
-def substep_check(fit: OutputErrorFit, problem: FitProblem, reports, std=None) -> list[dict]:
+def substep_check(
+    fit: OutputErrorFit, problem: FitProblem, reports, std=None
+) -> tuple[list[dict], dict[str, float]]:
     """`reports` with each trial's `substep_sensitivity` (the RMS change of its simulated
     position, in noise std, at twice the substeps) and, given the parameters' `std`, its
-    `substep_bias` (name -> the bias the step puts on it, in std; `substep_shift`). One
-    simulation at twice the substeps, for the chosen model only."""
+    `substep_bias` (name -> the bias the step puts on it, in std; `substep_shift`); and the
+    step's bias on each free parameter from all trials together (name -> the estimate minus its
+    limit at a vanishing step, physical units: -2 x the move of a refit at twice the substeps,
+    Richardson's estimate for a first-order step; empty without `std`). One simulation at twice the substeps, for the chosen
+    model only."""
     param, layout = problem.param, problem.layout
     fine = predict_ends(
         fit.x, param, problem.problems, dataclasses.replace(layout, substeps=2 * layout.substeps)
     )
     shared, parts = split(fit.x, param, layout)
     slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
-    out = []
+    out, total = [], np.zeros(len(param.free))
     for r, p, b, f, z in zip(reports, problem.problems, fit.blocks, fine, parts, strict=True):
         n = r["samples"]
         change = _unsegment(f[0], n) - _unsegment(np.asarray(b.position), n)
         r = dict(r, substep_sensitivity=float(np.sqrt(np.mean(change**2))) / float(p.noise))
         if std is not None:
             shift = slope * substep_shift(fit, p, b, f, z)[: len(param.free)]
+            total += shift  # the moves add: each trial's share of the gradient is its own
             r["substep_bias"] = {
                 name: 2 * float(abs(d)) / std[name]
                 for name, d in zip(param.free, shift, strict=True) if std.get(name, 0) > 0
             }  # fmt: skip
         out.append(r)
-    return out
+    # A first-order step's error halves with the step: value(h) - value(0) = -2 (move to h/2).
+    bias = {} if std is None else dict(zip(param.free, (-2 * total).tolist(), strict=True))
+    return out, bias
 
 
 def _unsegment(rows: np.ndarray, n: int) -> np.ndarray:
