@@ -66,15 +66,20 @@ def test_the_step_bias_estimate_predicts_the_refit_at_twice_the_substeps(swings)
     coarse = identify(fitted, friction="coulomb", options=FitOptions(substeps=1, restarts=False))
     fine = identify(fitted, friction="coulomb", options=FitOptions(substeps=2, restarts=False))
     bias = coarse.chosen.trials[0]["substep_bias"]  # 2 |one Gauss-Newton step| / std
+    scatter = coarse.chosen.uncertainty["std_before_step_bias"]  # the std it is in
+    step_bias = coarse.chosen.uncertainty["step_bias"]  # one trial: the same, signed
     for name in ("damping", "coulomb", "gravity"):
-        predicted = bias[name] * coarse.std[name] / 2
+        predicted = bias[name] * scatter[name] / 2
+        assert abs(step_bias[name]) == pytest.approx(2 * predicted, rel=1e-9), name
+        # The reported std holds the bias: 1.96 std = hypot(1.96 scatter, bias).
+        assert 1.96 * coarse.std[name] >= abs(step_bias[name]), name
         moved = abs(fine.values[name] - coarse.values[name])
         # The linearised refit matches the actual one where the move is a few std (it is
         # first order in the move); where it is under a std, it need only be small as well.
-        if moved > 2 * coarse.std[name]:
+        if moved > 2 * scatter[name]:
             assert predicted == pytest.approx(moved, rel=0.3), name
         else:
-            assert predicted < 3 * coarse.std[name], name
+            assert predicted < 3 * scatter[name], name
     assert max(bias.values()) > 1  # one substep at 500 Hz is too coarse for this pendulum
     assert any("the simulation step is too coarse" in w for w in coarse.warnings)
     assert "step too coarse" in coarse.status
