@@ -346,7 +346,9 @@ def _substeps(fit: ModelFit, setup: _Setup) -> ModelFit:
                                                       value + math.hypot(high - value, b)])  # fmt: skip
     uncertainty = dict(fit.uncertainty, estimator=fit.uncertainty["estimator"] + "+step_bias")
     uncertainty["step_bias"] = bias
-    uncertainty["std"] = f"{uncertainty['std']}, with the step_bias in quadrature (Z95 s' = hypot(Z95 s, bias))"
+    uncertainty["std"] = (
+        f"{uncertainty['std']}, with the step_bias in quadrature (Z95 s' = hypot(Z95 s, bias))"
+    )
     uncertainty["std_before_step_bias"] = dict(fit.std)
     return dataclasses.replace(
         fit, trials=trials, std=std, uncertainty=uncertainty, bootstrap=boot or fit.bootstrap
