@@ -233,8 +233,13 @@ def test_gains_section(tmp_path):
         "baseline_source": "default",
         "constraints": {
             "passivity": {"margin": 0.0584, "unit": "N m s/rad", "ok": True},
-            "stability_kh_100": {"margin": -0.001, "unit": "1 - |z|max", "ok": False,
-                                 "gain_margin_db": 3.23, "phase_margin_deg": 1.24},
+            "stability_kh_100": {
+                "margin": -0.001,
+                "unit": "1 - |z|max",
+                "ok": False,
+                "gain_margin_db": 3.23,
+                "phase_margin_deg": 1.24,
+            },
         },  # fmt: skip
         "performance": {"cost": 0.0035, "objective": 0.0035, "rmse": 0.0035, "peak_torque": 4.97},
         "baseline_performance": {"cost": 0.0051, "objective": 0.0051, "rmse": 0.0051},
@@ -253,7 +258,7 @@ def test_gains_section(tmp_path):
     assert re.search(r"<tr><td>rmse</td><td>0.0035</td><td>0.0051</td><td>rad</td></tr>", html)
     assert "<td>cost</td>" not in html and "<td>objective</td>" not in html
     assert re.search(r"<tr><td>peak torque</td><td>4.97</td><td>-</td><td>N m</td></tr>", html)
-    assert "rendered \" +" not in html and "render-check\" data-images=\"" in html
+    assert 'rendered " +' not in html and 'render-check" data-images="' in html
     assert re.search(r"<div id=\"render-check\"[^>]* hidden>", html)  # no text for a reader
 
 

@@ -60,7 +60,10 @@ def test_tune_with_a_posterior_writes_gains(model, tmp_path, capsys):
     assert doc["robust"]["samples"] == 64 and doc["robust"]["fractions"]["passivity"] >= 0.99
     # Better than the baseline, or a warning saying why not (the model's K_p = 300 N m/rad
     # misses the 30 deg phase margin against K_h = 100 N m/rad on most samples).
-    tuned, base = doc["performance"]["mean_objective"], doc["baseline_performance"]["mean_objective"]
+    tuned, base = (
+        doc["performance"]["mean_objective"],
+        doc["baseline_performance"]["mean_objective"],
+    )
     if tuned >= base:
         why = [w for w in doc["warnings"] if "above the baseline's" in w]
         assert why and "the baseline violates" in why[0], doc["warnings"]

@@ -39,8 +39,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._jaxopt import jaxopt
 from ._checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from ._jaxopt import jaxopt
 from ._options import Solver
 from ._problem import Problem, Static, terms
 from ._projection import project_halfspace_box
@@ -271,14 +271,19 @@ def solve(
         if progress is not None:
             objective = float(carry.objective * problem.reference)
             violation = float(carry.violation)
-            progress(Progress(int(carry.state.iter_num), options.maxiter, objective, violation, note))
+            progress(
+                Progress(int(carry.state.iter_num), options.maxiter, objective, violation, note)
+            )
 
     if options.resume:
         template = jax.eval_shape(
             functools.partial(_start, static=static, tol=tol, m=m), x0, problem
         )
         carry = read_checkpoint(options.checkpoint, template, key)
-        say(carry, f"resuming tuning at iteration {int(carry.state.iter_num)} from {options.checkpoint}")
+        say(
+            carry,
+            f"resuming tuning at iteration {int(carry.state.iter_num)} from {options.checkpoint}",
+        )
     else:
         carry = _start(x0, problem, static, tol, m)
     resumed_from = int(carry.state.iter_num) if options.resume else 0
