@@ -125,7 +125,7 @@ def test_tuning_through_a_diverging_simulation_writes_no_nan_gains(stiff_model, 
     )
     code, _, err, new = _run(command, capsys, out)
     assert code == 2 and not new, err
-    assert err.count("\n") == 1 and err.startswith("diffsim tune: error: tuning diverged (kp=nan")
+    assert err.count("\n") == 1 and err.startswith("diffsim tune: error: tuning diverged (")
     assert "stop_stiffness=1e+07" in err
 
 

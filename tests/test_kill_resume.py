@@ -136,7 +136,8 @@ CHAIN = textwrap.dedent(
     out, resume = sys.argv[1], sys.argv[2] == "resume"
     initial = 1e-2 * np.random.default_rng(0).standard_normal((16, 3))
     chain = _mcmc.run_chain(log_prob, initial, names=list("abc"), steps=4000, seed=7,
-                            checkpoint=out + ".ckpt.npz", resume=resume, checkpoint_every=50)
+                            checkpoint=out + ".ckpt.npz", resume=resume, checkpoint_every=50,
+                            say=print)  # the library prints nothing by itself
     with atomic_open(out, "wb", force=True) as f:
         np.savez(f, chain=chain.chain, log_prob=chain.log_prob)
     """

@@ -193,7 +193,14 @@ def run(args: argparse.Namespace) -> int:
             solver=solver,
             progress=_progress(bar, console),
         )
-    _check_finite(result, joint)
+    try:
+        _check_finite(result, joint)
+    except Exception:
+        # A diverged run's advice is another command (more substeps, a smaller amplitude),
+        # which could not resume this checkpoint: a fresh run leaves no file behind.
+        if not args.resume:
+            checkpoint.unlink(missing_ok=True)
+        raise
     feasible = result.status == "feasible"
     document = tune.gains_document(
         result,
