@@ -32,6 +32,9 @@ def _start():
 
 
 def test_sigint_inside_the_likelihood_stops_after_the_step_quietly(tmp_path, capfd):
+    # Python's own Ctrl-C handler, as in a fresh `diffsim` process (in the whole suite an
+    # earlier test's import may leave another one installed).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     path = tmp_path / "ckpt.npz"
     calls = {"n": 0}
 

@@ -58,9 +58,12 @@ def test_passivity_limit_on_a_rotary_joint_is_the_closed_form(tmp_path, capsys):
 
 @pytest.mark.parametrize("joint", ["rotary", "prismatic"])
 def test_region_plot_axes_carry_the_joint_units(joint):
-    from tune import regions_figure
+    import jax.numpy as jnp
 
-    figure = regions_figure(1.0, 2.0, 1e-3, kp=100.0, kd=5.0, human_stiffness=[100.0], joint=joint)
+    from tune import SampledLoop, regions_figure
+
+    loop = SampledLoop(inertia=jnp.asarray(1.0), damping=jnp.asarray(2.0), sample_period=1e-3)
+    figure = regions_figure(loop, kp=100.0, kd=5.0, human_stiffness=[100.0], joint=joint)
     ax = figure.axes[0]
     u = impedance_units(joint)
     assert ax.get_xlabel() == f"K_p [{u.stiffness}]" and ax.get_ylabel() == f"K_d [{u.damping}]"

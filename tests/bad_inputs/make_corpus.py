@@ -363,6 +363,15 @@ def js(document) -> str:
     return json.dumps(document, indent=1)  # NaN and Infinity as Python's json writes them
 
 
+
+# The chain's account the report prints (required with any mcmc object): a complete one, so a
+# case's error is about the field it breaks.
+CHAIN = {
+    "walkers": 16, "steps": 200, "burn_in": 20, "thin": 2, "samples": 1440,
+    "acceptance_fraction": 0.3, "steps_per_autocorrelation_time": 10.0,
+    "likelihood": {"noise": "gaussian"},
+}  # fmt: skip
+
 def model_cases() -> None:
     m = "model"
     case("negative_inertia.json", js(model(parameters=param(inertia=-0.01))), m, "parameter 'inertia'", "-0.01 must be > 0")  # fmt: skip
@@ -410,7 +419,7 @@ def model_cases() -> None:
     # Valid for every reader of the model, not for the report's (the fit's account).
     r = "report"
     case("mcmc_null.json", js(model() | {"mcmc": None}), r, "mcmc: expected an object, found None")  # fmt: skip
-    case("samples_file_in_dir.json", js(model(mcmc={"samples_file": "sub/x.npz"})), r, "mcmc.samples_file", "a file name beside this file")  # fmt: skip
+    case("samples_file_in_dir.json", js(model(mcmc=CHAIN | {"samples_file": "sub/x.npz"})), r, "mcmc.samples_file", "a file name beside this file")  # fmt: skip
     case("trial_name_number.json", js(model(trials=[{"name": 5}])), r, "trials[0].name: expected a string, found 5")  # fmt: skip
     case("trace_lengths.json", js(model(trials=[{"name": "a", "trace": {"time": [0, 1], "measured": [0], "predicted": [0, 1]}}])), r, "trials[0].trace", "lists of one length")  # fmt: skip
     case("std_string.json", js(model(parameters=param(damping={"value": 0.1, "std": "small"}))), r, "parameters.damping.std: expected a number")  # fmt: skip
