@@ -35,6 +35,7 @@ def _fresh(joint, task, gains, substeps):
     return diffsim.simulate(joint, controller, task.inputs, substeps=substeps)
 
 
+@pytest.mark.slow  # minutes of first-order iterations: the suite stays under 30 min
 def test_a_binding_torque_limit_holds_in_a_fresh_simulation_with_the_margins():
     joint = diffsim.Joint(inertia=0.0696, damping=0.4169)
     reference = tune.default_reference(RATE, duration=0.4, amplitude=0.5)
@@ -145,6 +146,7 @@ def test_simulate_and_tune_walk_the_same_knee(tmp_path):
             mapping(lugre, None)
 
 
+@pytest.mark.slow  # minutes of first-order iterations: the suite stays under 30 min
 def test_a_joint_that_never_moves_is_a_plateau_not_a_minimum():
     # Breakaway friction above any passive command (K_p <= b / (T/2) = 750 N m/rad on a
     # 5 mrad reference: at most 3.75 N m < 5 N m): the joint sticks, the objective does not
