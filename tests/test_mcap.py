@@ -237,9 +237,10 @@ def test_a_long_trial_writes_and_reads_fast(tmp_path):
     recording = Recording(
         (Trial("long", "closed_loop", "prismatic", np.arange(n) / 1e3, channels),)
     )
-    start = time.perf_counter()
+    # CPU seconds, not wall: the bound is about our code, not about the machine's other load.
+    start = time.process_time()
     write_recording(tmp_path / "long.mcap", recording)
     back = read_recording(tmp_path / "long.mcap")
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     assert back == recording
     assert elapsed < 2.0, f"25k samples x 4 channels took {elapsed:.2f} s"
