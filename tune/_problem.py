@@ -21,6 +21,7 @@ tightened by `SLACK`, so the multiplier method's approach from outside ends insi
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -109,9 +110,12 @@ def upper_quantile(values: Float[Array, " rows"], weights, static: Static) -> Fl
     return ranked[k]
 
 
+@functools.partial(jax.jit, static_argnames="static")
 def objective_scale(x0, problem: Problem, static: Static) -> Float[Array, ""]:
     """The start's mean cost (f is divided by it so the line search starts at the right
-    scale, and the residual is relative); 1 when it is 0 or not finite."""
+    scale, and the residual is relative); 1 when it is 0 or not finite. Jitted: run eagerly,
+    the simulation and root tests dispatch (and compile) primitive by primitive, some 150
+    programs and most of a small tuning's time."""
     f, _ = terms(x0, problem._replace(reference=jnp.ones(())), static)
     return jnp.where(jnp.isfinite(f) & (f > 0), f, 1.0)
 
