@@ -20,7 +20,7 @@ python3 benchmarks/gpu.py $K 2>&1 | tee $OUT/k_after.txt
 python3 benchmarks/gpu_plain_proximal.py $K 2>&1 | tee $OUT/k_plain.txt
 fi
 if [ $PART = all ] || [ $PART = mcmc ]; then
-for W in 16 512; do
+for W in ${WALKERS:-16 512}; do
   for P in cuda cpu; do
     S=$( [ $W = 16 ] && echo 400 || echo 200 )
     /usr/bin/time -f "mcmc walkers $W steps $S on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout 150 \
