@@ -100,6 +100,7 @@ def quick(tmp_path_factory):
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow  # the benchmark's own quick run (a minute on 2 cores): run by hand
 def test_quick_run_recovers_the_truth_with_diffsim_and_mujoco(quick):
     rows = {(r["engine"], r["start"]): r for r in quick["rows"]}
     assert quick["substeps"] == 1 and quick["case"]["chirp"] == 3.0

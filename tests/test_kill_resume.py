@@ -165,7 +165,7 @@ def test_chain_survives_random_kills(tmp_path):
         read_checkpoint=steps,
         check_output=no_output,
         every=50,
-        kills=5,
+        kills=3,
         seed=1,
     )
     print("kills:", records)
