@@ -8,7 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from diffsim.leg._mjx import news
+import pytest
+
+from diffsim.leg._mjx import news, warn_news
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,3 +49,11 @@ def test_only_the_absent_warp_notices_are_dropped():
     )
     # Warp installed but failing is news; a submodule of an absent warp is the same absence.
     assert news(printed) == ["Failed to import warp: CUDA driver version is insufficient"]
+
+
+def test_news_from_the_mjx_import_is_a_warning_not_a_print(capsys, recwarn):
+    warn_news("Failed to import warp: No module named 'warp'\n")
+    assert not recwarn.list  # the absent backend is no news
+    with pytest.warns(UserWarning, match=r"^mujoco\.mjx at import: Failed to import warp: CUDA"):
+        warn_news("Failed to import warp: CUDA driver version is insufficient\n")
+    assert capsys.readouterr() == ("", "")  # the library prints nothing

@@ -3,8 +3,9 @@
 `mujoco.mjx` prints "Failed to import warp: No module named 'warp'" (and the same for
 `mujoco_warp`) on stdout at import when the optional NVIDIA Warp backend is not installed.
 diffsim never uses that backend, so exactly those notices are dropped; anything else the
-import prints (Warp installed but failing, say) goes on to stderr, since stdout is where the
-commands write their tables and data.
+import prints (Warp installed but failing, say) is news, passed on as a warning (the library
+prints nothing: the CLI shows a warning as one `diffsim CMD: warning:` line on stderr, away from
+the tables and data the commands write on stdout).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
-import sys
+import warnings
 
 # Warp (or mujoco_warp, which needs it) not installed: the one case that is no news.
 _ABSENT = re.compile(
@@ -25,12 +26,17 @@ def news(printed: str) -> list[str]:
     return [line for line in printed.splitlines() if not _ABSENT.fullmatch(line.strip())]
 
 
+def warn_news(printed: str) -> None:
+    """A warning for each line of `news(printed)`."""
+    for line in news(printed):
+        warnings.warn(f"mujoco.mjx at import: {line}", UserWarning, stacklevel=2)
+
+
 def _quiet_import():
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         from mujoco import mjx
-    for line in news(printed.getvalue()):
-        print(line, file=sys.stderr)
+    warn_news(printed.getvalue())
     return mjx
 
 
