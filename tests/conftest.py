@@ -25,3 +25,38 @@ def emps_mat() -> Path:
 @pytest.fixture
 def pendulum_txt() -> Path:
     return SOURCE / "free_swing_01.txt"
+
+
+# The viscous joint behind the synthetic chirp of the CLI end-to-end tests (identify, the MCMC
+# resume and Ctrl-C paths, the documents they write).
+VISCOUS_CHIRP_TRUTH = {"inertia": 0.05, "damping": 0.2}
+
+
+def write_viscous_chirp(path: Path, *, duration: float, rate: float, f0: float = 0.2):
+    """A synthetic chirp (0.5 N m, f0 to 10 Hz, seed 1) of the viscous joint
+    `VISCOUS_CHIRP_TRUTH` measured with 1e-3 rad noise, written to `path`; the Recording."""
+    import diffsim
+
+    model = diffsim.parse_model(
+        {
+            "version": 1,
+            "joint": "rotary",
+            "friction": "viscous",
+            "parameters": {n: {"value": v} for n, v in VISCOUS_CHIRP_TRUTH.items()},
+            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
+        }
+    )
+    options = {"duration": duration, "rate": rate, "amplitude": 0.5, "f0": f0, "f1": 10.0}
+    recording = diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
+    diffsim.write_recording(path, recording)
+    return recording
+
+
+def readme_knee_model() -> dict:
+    """README's knee.json model (`benchmarks/_readme.py` reads it from README's own block)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_readme", ROOT / "benchmarks" / "_readme.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.knee_model()

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from identify.bayes import _mcmc
-from tests.conftest import ROOT
+from tests.conftest import ROOT, write_viscous_chirp
 
 MEAN = np.array([1.0, -2.0])
 
@@ -115,22 +115,8 @@ def test_identify_mcmc_ctrl_c_prints_one_line_and_resume_finishes(tmp_path):
     """End to end: SIGINT once the first checkpoint is written (a real Ctrl-C reaches the
     process the same way); then the same command with --resume. Two fits in subprocesses:
     minutes on the loaded 2-core machine."""
-    import diffsim
-
-    model = diffsim.parse_model(
-        {
-            "version": 1,
-            "joint": "rotary",
-            "friction": "viscous",
-            "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
-            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
-        }
-    )
-    options = {"duration": 1.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
     rec = tmp_path / "chirp.mcap"
-    diffsim.write_recording(
-        rec, diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    )
+    write_viscous_chirp(rec, duration=1.0, rate=200.0)
     command = [sys.executable, "-m", "diffsim", "identify", str(rec), "--friction", "viscous",
                "--mcmc", "--steps", "100000", "--walkers", "16", "-o", str(tmp_path / "m.json")]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")

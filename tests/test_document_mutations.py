@@ -28,8 +28,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import diffsim
 from diffsim._cli import main
+from tests.conftest import write_viscous_chirp
 
 pytestmark = pytest.mark.slow
 
@@ -56,18 +56,8 @@ def _undrawn_figures():
 @pytest.fixture(scope="module")
 def documents(tmp_path_factory):
     d = tmp_path_factory.mktemp("real")
-    model = diffsim.parse_model(
-        {
-            "version": 1,
-            "joint": "rotary",
-            "friction": "viscous",
-            "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
-            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
-        }
-    )
-    options = {"duration": 1.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
     rec = d / "chirp.mcap"
-    diffsim.write_recording(rec, diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options))  # fmt: skip
+    write_viscous_chirp(rec, duration=1.0, rate=200.0)
     code, err = _cli("identify", rec, "--friction", "viscous", "-o", d / "m.json", "--mcmc", "--steps", "60")  # fmt: skip
     assert code == 0, err
     code, err = _cli("tune", d / "m.json", "--task", "impedance", "--rate", "200", "--maxiter", "3", "-o", d / "g.json")  # fmt: skip

@@ -20,6 +20,7 @@ import identify._metrics
 from diffsim._cli import main
 from diffsim._files import jsonable
 from identify._document import _undefined_as_null
+from tests.conftest import write_viscous_chirp
 
 
 def _cli(*argv) -> tuple[int, str]:
@@ -51,18 +52,7 @@ def test_only_the_numbers_the_document_explains_become_null():
 
 @pytest.mark.slow  # two fits: 80 s on the shared machine under load
 def test_identify_exits_2_naming_a_metric_gone_wrong(tmp_path, monkeypatch):
-    model = diffsim.parse_model(
-        {
-            "version": 1,
-            "joint": "rotary",
-            "friction": "viscous",
-            "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
-            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
-        }
-    )
-    options = {"duration": 0.5, "rate": 200.0, "amplitude": 0.5, "f0": 0.5, "f1": 10.0}
-    recording = diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    diffsim.write_recording(tmp_path / "c.mcap", recording)
+    recording = write_viscous_chirp(tmp_path / "c.mcap", duration=0.5, rate=200.0, f0=0.5)
     monkeypatch.setattr(identify._metrics, "rmse", lambda measured, predicted: math.nan)
     out = tmp_path / "m.json"
     code, err = _cli("identify", tmp_path / "c.mcap", "--friction", "viscous", "-o", out)

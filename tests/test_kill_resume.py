@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 import diffsim
-from tests.conftest import ROOT
+from tests.conftest import ROOT, write_viscous_chirp
 
 CHECKPOINT = r"checkpoint: (?:iteration )?(\d+)"
 
@@ -186,20 +186,8 @@ def test_chain_survives_random_kills(tmp_path):
 def inputs(tmp_path_factory):
     """A 1 s synthetic chirp of a viscous joint; a model and an 8-sample posterior to tune."""
     root = tmp_path_factory.mktemp("inputs")
-    model = diffsim.parse_model(
-        {
-            "version": 1,
-            "joint": "rotary",
-            "friction": "viscous",
-            "parameters": {"inertia": {"value": 0.05}, "damping": {"value": 0.2}},
-            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
-        }
-    )
-    options = {"duration": 1.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
     rec = root / "chirp.mcap"
-    diffsim.write_recording(
-        rec, diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    )
+    write_viscous_chirp(rec, duration=1.0, rate=200.0)
     plant = root / "MODEL.json"
     plant.write_text(json.dumps(diffsim.model_document(diffsim.Joint(inertia=0.07, damping=0.42))))
     posterior = root / "SAMPLES.npz"

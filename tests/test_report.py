@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from diffsim._cli import main
+from tests.conftest import VISCOUS_CHIRP_TRUTH, write_viscous_chirp
 from tune.report import Image, Paragraph, Section, Table, Warnings, render
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -302,23 +303,9 @@ def test_render_escapes_and_orders_blocks():
 @pytest.mark.filterwarnings("ignore")
 def test_end_to_end_identify_mcmc_resume_report(tmp_path, capsys):
     """A synthetic chirp: `diffsim identify --mcmc`, interrupted and resumed, then the report."""
-    import diffsim
-
-    truth = {"inertia": 0.05, "damping": 0.2}
-    model = diffsim.parse_model(
-        {
-            "version": 1,
-            "joint": "rotary",
-            "friction": "viscous",
-            "parameters": {n: {"value": v} for n, v in truth.items()},
-            "sensor": {"resolution": 0.0, "noise_std": 1e-3},
-        }
-    )
-    options = {"duration": 2.0, "rate": 200.0, "amplitude": 0.5, "f0": 0.2, "f1": 10.0}
+    truth = VISCOUS_CHIRP_TRUTH
     rec = tmp_path / "chirp.mcap"
-    diffsim.write_recording(
-        rec, diffsim.synthetic_recording(model, ["chirp"], seed=1, options=options)
-    )
+    write_viscous_chirp(rec, duration=2.0, rate=200.0)
     path = tmp_path / "model.json"
     base = ["identify", str(rec), "--friction", "viscous", "-o", str(path), "--mcmc", "--seed", "3"]
     assert main(base + ["--steps", "150", "--keep-checkpoint"]) == 0
