@@ -21,13 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from _readme import knee_model  # this directory is the script's: first on sys.path
+
 ROOT = Path(__file__).resolve().parent.parent
-KNEE = {
-    "version": 1, "joint": "rotary", "friction": "stribeck",
-    "parameters": {"inertia": {"value": 0.0696}, "damping": {"value": 0.4169},
-                   "coulomb": {"value": 0.2}, "static": {"value": 0.3},
-                   "stribeck_velocity": {"value": 0.05}, "gravity": {"value": 2.0}},
-}  # fmt: skip
 
 
 def diffsim(checkout: Path, args: list[str], cache: str) -> tuple[float, float]:
@@ -53,7 +49,7 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as scratch:
         work = Path(scratch)
-        (work / "knee.json").write_text(json.dumps(KNEE))
+        (work / "knee.json").write_text(json.dumps(knee_model()))
         chirp = str(work / "chirp.mcap")
         diffsim(checkouts[0], [
             "simulate", "--model", str(work / "knee.json"), "--trial", "chirp", "--amplitude",

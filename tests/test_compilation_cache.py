@@ -15,14 +15,10 @@ import pytest
 
 from diffsim._cli import _parser
 from diffsim._cli._cache import compilation_cache
+from tests.conftest import readme_knee_model
 
 ROOT = Path(__file__).resolve().parents[1]
-KNEE = {
-    "version": 1, "joint": "rotary", "friction": "stribeck",
-    "parameters": {"inertia": {"value": 0.0696}, "damping": {"value": 0.4169},
-                   "coulomb": {"value": 0.2}, "static": {"value": 0.3},
-                   "stribeck_velocity": {"value": 0.05}, "gravity": {"value": 2.0}},
-}  # fmt: skip
+KNEE = readme_knee_model()
 
 # One command in a fresh process, JAX's compilation-cache events counted.
 _COUNTING = """
