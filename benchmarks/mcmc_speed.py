@@ -161,6 +161,11 @@ class NumpyLogPosterior:
         array = lambda a: None if a is None else np.asarray(a)
         self.profile, self.anchor = array(posterior.profile), array(posterior.anchor)
         self.adjust = array(posterior.adjust)
+        # s_c, the residual RMS at the optimum dividing each channel's (trial's) continuity
+        # gaps, as the JAX log-posterior weighs them (`LogPosterior.scaled_gaps`).
+        channels = len(self.trials)
+        gap_scale = posterior.gap_scale
+        self.gap_scale = [1.0] * channels if gap_scale is None else np.asarray(gap_scale).tolist()
 
     def _physical(self, x):
         values, log_jacobian = dict(self.fixed), 0.0
@@ -264,8 +269,8 @@ class NumpyLogPosterior:
                 )
                 log_f = constant - 0.5 * (nu + 1) * np.log1p(r**2 / nu)
             log_likelihood += float(np.sum(log_f)) - r.size * u[c]
-            gap_q = (position[:-1, -1] - q0[1:]) * t["gap_q"]
-            gap_v = (np.array(ends[:-1]) - v0[1:]) * t["gap_v"]
+            gap_q = (position[:-1, -1] - q0[1:]) * t["gap_q"] / self.gap_scale[c]
+            gap_v = (np.array(ends[:-1]) - v0[1:]) * t["gap_v"] / self.gap_scale[c]
             log_likelihood -= 0.5 * float(np.sum(gap_q**2) + np.sum(gap_v**2))
         sigma = [n * math.exp(uc) for n, uc in zip(self.noise, u, strict=True)]
         sampled = [values[n] for n in self.free] + sigma
