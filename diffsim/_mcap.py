@@ -17,11 +17,13 @@ section and the summary): a corrupt file is an `InputError`, never a silently wr
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import struct
 import zlib
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -34,7 +36,7 @@ from mcap.writer import CompressionType, Writer
 from ._errors import InputError, found
 from ._files import atomic_open, parse_json
 from ._mcap_chunks import INFLATE_RATIO, RECORD_LIMIT, chunk_records, inflate_limit
-from ._mcap_samples import Samples, properties
+from ._mcap_samples import Running, Samples, properties
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 
 FORMAT = "diffsim.recording"
@@ -63,6 +65,33 @@ def _compression() -> CompressionType:
 # -- writing ------------------------------------------------------------------------------------
 
 
+@dataclasses.dataclass(frozen=True)
+class TrialBlocks:
+    """A trial as `write_recording` writes it: its samples in blocks, so that a long import
+    never holds them whole. Its values must be finite (the importer checks each).
+
+    Attributes:
+        name, kind, joint, metadata: as `Trial`'s.
+        units: role -> unit, in the channels' order.
+        samples: the number of samples.
+        period: the median spacing of the times [s] (the document's sample rate).
+        first, last: the first and last times [s].
+        blocks: starts a pass over the samples: (time [s], *channels in `units` order) arrays
+            [rows] a block at a time.
+    """
+
+    name: str
+    kind: str
+    joint: str
+    units: Mapping[str, str]
+    metadata: Mapping[str, Any]
+    samples: int
+    period: float
+    first: float
+    last: float
+    blocks: Callable[[], Iterable[Sequence[np.ndarray]]]
+
+
 def write_recording(path: str | os.PathLike, recording: Recording, *, force: bool = False) -> None:
     """Write `recording` to an MCAP file at `path`, atomically.
 
@@ -72,32 +101,44 @@ def write_recording(path: str | os.PathLike, recording: Recording, *, force: boo
             (strings as keys; lists, not tuples), else `ValueError`, before anything is written.
         force: replace an existing `path`.
     """
-    documents = [_trial_document(trial) for trial in recording.trials]
-    recording_meta = _json(recording.metadata, "recording metadata")
-    offset = min((min(0.0, float(t.time[0])) for t in recording.trials if t.time.size), default=0.0)
-    last = max((float(t.time[-1]) for t in recording.trials if t.time.size), default=0.0)
+    for trial in recording.trials:
+        _check_values(trial)
+    write_trials(path, [_blocks(t) for t in recording.trials], recording.metadata, force=force)
+
+
+def write_trials(
+    path: str | os.PathLike,
+    trials: Sequence[TrialBlocks],
+    metadata: Mapping[str, Any],
+    *,
+    force: bool = False,
+) -> None:
+    """`write_recording` of trials given in blocks, with the recording's `metadata`."""
+    documents = [_trial_document(trial) for trial in trials]
+    recording_meta = _json(metadata, "recording metadata")
+    offset = min((min(0.0, t.first) for t in trials), default=0.0)
+    last = max((t.last for t in trials), default=0.0)
     if (last - offset) * 1e9 >= 2**63:  # log times are uint64 ns: epoch times in ms, say
-        offset = min(float(t.time[0]) for t in recording.trials if t.time.size)
+        offset = min(t.first for t in trials)
     with atomic_open(path, "wb", force=force) as f:
         writer = Writer(
             f, chunk_size=_CHUNK_SIZE, compression=_compression(), enable_data_crcs=True
         )
         writer.start(profile=PROFILE, library=f"diffsim/{VERSION}")
-        for trial, document in zip(recording.trials, documents, strict=True):
+        for trial, document in zip(trials, documents, strict=True):
             _write_trial(writer, trial, document, offset)
         writer.add_metadata(
             FORMAT,
             {
                 "version": str(VERSION),
                 "metadata": recording_meta,
-                "trials": json.dumps([t.name for t in recording.trials]),
+                "trials": json.dumps([t.name for t in trials]),
             },
         )
         writer.finish()
 
 
-def _trial_document(trial: Trial) -> dict[str, str]:
-    """The `diffsim.trial.<name>` metadata record (every value a string, as MCAP requires)."""
+def _check_values(trial: Trial) -> None:
     for role, channel in [("t", Channel(trial.time, "s")), *trial.channels.items()]:
         bad = np.flatnonzero(~np.isfinite(channel.values))
         if bad.size:
@@ -110,15 +151,36 @@ def _trial_document(trial: Trial) -> dict[str, str]:
                 f"trial {trial.name!r}, channel {role!r}: {channel.values.shape[0]} samples, "
                 f"time has {trial.time.shape[0]}"
             )
+
+
+def _blocks(trial: Trial) -> TrialBlocks:
+    arrays = [trial.time, *(c.values for c in trial.channels.values())]
+    n = trial.time.size
+    return TrialBlocks(
+        name=trial.name,
+        kind=trial.kind,
+        joint=trial.joint,
+        units={role: c.unit for role, c in trial.channels.items()},
+        metadata=trial.metadata,
+        samples=n,
+        period=trial.sample_period if n > 1 else math.nan,
+        first=float(trial.time[0]) if n else 0.0,
+        last=float(trial.time[-1]) if n else 0.0,
+        blocks=lambda: ([a[k : k + _ROWS] for a in arrays] for k in range(0, n, _ROWS)),
+    )
+
+
+def _trial_document(trial: TrialBlocks) -> dict[str, str]:
+    """The `diffsim.trial.<name>` metadata record (every value a string, as MCAP requires)."""
     return {
         "name": trial.name,
         "kind": trial.kind,
         "joint": trial.joint,
         "topic": _TOPIC_PREFIX + trial.name,
-        "samples": str(trial.time.size),
-        "sample_rate": json.dumps(trial.sample_rate if trial.time.size > 1 else None),
-        "channels": json.dumps(list(trial.channels)),
-        "units": json.dumps({role: c.unit for role, c in trial.channels.items()}),
+        "samples": str(trial.samples),
+        "sample_rate": json.dumps(1.0 / trial.period if trial.samples > 1 else None),
+        "channels": json.dumps(list(trial.units)),
+        "units": json.dumps(dict(trial.units)),
         "metadata": _json(trial.metadata, f"trial {trial.name!r} metadata"),
     }
 
@@ -134,10 +196,10 @@ def _json(metadata: Mapping[str, Any], what: str) -> str:
     return text
 
 
-def _schema(trial: Trial) -> bytes:
+def _schema(trial: TrialBlocks) -> bytes:
     properties = {"t": {"type": "number", "description": "time [s]"}}
-    for role, channel in trial.channels.items():
-        properties[role] = {"type": "number", "description": f"{role} [{channel.unit}]"}
+    for role, unit in trial.units.items():
+        properties[role] = {"type": "number", "description": f"{role} [{unit}]"}
     schema = {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": f"diffsim sample of trial {trial.name}",
@@ -148,20 +210,22 @@ def _schema(trial: Trial) -> bytes:
     return json.dumps(schema).encode()
 
 
-def _write_trial(writer: Writer, trial: Trial, document: dict[str, str], offset: float) -> None:
+def _write_trial(
+    writer: Writer, trial: TrialBlocks, document: dict[str, str], offset: float
+) -> None:
     schema_id = writer.register_schema(
         name=f"{_TRIAL_PREFIX}{trial.name}", encoding="jsonschema", data=_schema(trial)
     )
     channel_id = writer.register_channel(
         topic=document["topic"], message_encoding="json", schema_id=schema_id
     )
-    keys = ["t", *trial.channels]
+    keys = ["t", *trial.units]
     # `%r` of a Python float is what json writes (its repr), which reads back to the same bits;
     # keys as json escapes them ("%" doubled for the template).
     template = "{" + ",".join(json.dumps(k).replace("%", "%%") + ":%r" for k in keys) + "}"
-    arrays = [trial.time, *(c.values for c in trial.channels.values())]
-    for start in range(0, trial.time.size, _ROWS):  # Python floats for one block at a time
-        columns = [a[start : start + _ROWS].tolist() for a in arrays]
+    start = 0
+    for block in trial.blocks():  # Python floats for one block at a time
+        columns = [np.asarray(a).tolist() for a in block]
         for sequence, row in enumerate(zip(*columns, strict=True), start=start):
             ns = round((row[0] - offset) * 1e9)
             writer.add_message(
@@ -171,6 +235,7 @@ def _write_trial(writer: Writer, trial: Trial, document: dict[str, str], offset:
                 sequence=sequence,
                 data=(template % row).encode(),
             )
+        start += len(columns[0])
     writer.add_metadata(_TRIAL_PREFIX + trial.name, document)
 
 
@@ -184,7 +249,19 @@ def read_recording(path: str | os.PathLike) -> Recording:
         InputError: naming the file and what is wrong, if it cannot be read, is not MCAP, is
             corrupt or truncated (CRC checks), or is MCAP but not a diffsim recording.
     """
-    path = Path(path)
+    return Recording(*_read(Path(path), Samples, _built_trial))
+
+
+def summarise_recording(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Per trial of a recording: name, kind, joint, duration [s], rate [Hz], samples, gaps
+    (time [s] and length [s] of each), jitter (a fraction), channels (role -> unit, min, max)
+    and metadata; every check of `read_recording` made, in memory that does not grow with the
+    samples (messages are summarised as they come; the times wait in a temporary file for the
+    clock's checks). Raises as `read_recording`."""
+    return _read(Path(path), Running, _summary)[0]
+
+
+def _read(path: Path, rows: type[Samples], build) -> tuple[list, dict]:
     try:
         f = open(path, "rb")  # noqa: SIM115 (closed below; read as a stream, never whole)
     except OSError as e:
@@ -203,7 +280,7 @@ def read_recording(path: str | os.PathLike) -> Recording:
         _check_framing(f, size, path)
         _check_summary_crc(f, size, footer, path)
         f.seek(0)
-        return _recording(_records(f, size, path), path)
+        return _recording(_records(f, size, path), path, rows, build)
 
 
 MAX_MESSAGES = 10**8  # samples of all trials together, as `diffsim simulate` makes at most
@@ -292,11 +369,20 @@ def _check_summary_crc(f: BinaryIO, size: int, footer: Footer, path: Path) -> No
         raise InputError("corrupt MCAP file: summary CRC mismatch", path=path)
 
 
-def _recording(records: Iterable, path: Path) -> Recording:
+def _recording(records: Iterable, path: Path, rows: type[Samples], build) -> tuple[list, dict]:
+    """(the trials, each made by `build` from its channel's `rows`, the recording's metadata)."""
+    messages: dict[int, Samples] = {}
+    try:
+        return _trials(records, path, rows, build, messages)
+    finally:  # the temporary files of a summary
+        for channel_rows in messages.values():
+            channel_rows.close()
+
+
+def _trials(records: Iterable, path: Path, rows, build, messages: dict) -> tuple[list, dict]:
     metadata: dict[str, dict[str, str]] = {}
     schemas: dict[int, Schema] = {}
     channels: dict[int, McapChannel] = {}
-    messages: dict[int, Samples] = {}
     count = 0
     for r in records:
         if isinstance(r, Metadata):
@@ -307,7 +393,7 @@ def _recording(records: Iterable, path: Path) -> Recording:
             channels[r.id] = r
         elif isinstance(r, Message):
             if r.channel_id not in messages:
-                messages[r.channel_id] = Samples(properties(r.channel_id, channels, schemas))
+                messages[r.channel_id] = rows(properties(r.channel_id, channels, schemas))
             messages[r.channel_id].add(r.data)
             count += 1
             if count > MAX_MESSAGES:
@@ -358,11 +444,11 @@ def _recording(records: Iterable, path: Path) -> Recording:
                 f"trials {topics[topic]!r} and {name!r} name the same topic {topic!r}", path=path
             )
         topics[topic] = name
-        trials.append(_trial(document, by_topic, schemas, messages, path))
-    return Recording(tuple(trials), recording_meta)
+        trials.append(_trial(document, by_topic, schemas, messages, path, build))
+    return trials, recording_meta
 
 
-def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
+def _trial(document, by_topic, schemas, messages, path: Path, build):
     name = document.get("name", "?")
     where = f"trial {name!r}"
     try:
@@ -408,6 +494,10 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
     missing = [r for r in roles if not isinstance(units, dict) or r not in units]
     if missing:
         raise InputError(f"{where}, channel {missing[0]!r}: no unit in the metadata", path=path)
+    return build(rows, name, kind, joint, roles, units, trial_meta, where, path)
+
+
+def _built_trial(rows: Samples, name, kind, joint, roles, units, trial_meta, where, path):
     columns = rows.columns(["t", *roles], where, path)
     _check_time(columns[0], where, path)
     return Trial(
@@ -418,6 +508,27 @@ def _trial(document, by_topic, schemas, messages, path: Path) -> Trial:
         channels={r: Channel(c, units[r]) for r, c in zip(roles, columns[1:], strict=True)},
         metadata=trial_meta,
     )
+
+
+def _summary(rows: Running, name, kind, joint, roles, units, trial_meta, where, path) -> dict:
+    ranges, clock = rows.summary(["t", *roles], where, path)
+    return {
+        "name": name,
+        "kind": kind,
+        "joint": joint,
+        "duration": float(rows.last - rows.first),
+        "rate": 1.0 / clock.period,
+        "samples": rows.count,
+        "gaps": [
+            {"time": float(t), "length": float(g)}
+            for t, g in zip(clock.gap_times, clock.gap_lengths, strict=True)
+        ],
+        "jitter": clock.jitter,
+        "channels": {
+            r: {"unit": units[r], "min": ranges[r][0], "max": ranges[r][1]} for r in roles
+        },
+        "metadata": dict(trial_meta),
+    }
 
 
 def _check_schema(schema, channel, keys: list[str], where: str, path: Path) -> None:

@@ -21,10 +21,14 @@ def check_spacing(time: np.ndarray, where: str, *, path=None) -> None:
     """`InputError` if the median spacing of a strictly increasing time axis [s] is not a
     sample rate diffsim can compute with (`MIN_SAMPLE_RATE` to `MAX_SAMPLE_RATE`): a denormal
     spacing (1e-320 s), a unit typo, a time column of 1e300 s steps."""
+    check_period(float(np.median(np.diff(time))), where, path=path)
+
+
+def check_period(spacing: float, where: str, *, path=None) -> None:
+    """`check_spacing` of a median spacing [s] already known (of a channel read in blocks)."""
     from ._errors import InputError
     from ._units import MAX_SAMPLE_RATE, MIN_SAMPLE_RATE
 
-    spacing = float(np.median(np.diff(time)))
     with np.errstate(divide="ignore", over="ignore"):
         rate = float(np.float64(1.0) / np.float64(spacing))
     if not MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE:

@@ -65,8 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .._errors import InputError
     from .._files import check_finite, check_writable, parse_json
-    from .._importers import import_log
-    from .._mcap import write_recording
+    from .._importers import import_log_to
     from ._text import printable
 
     check_writable(args.output, force=args.force)  # before any work
@@ -81,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
         check_finite(controller, "--controller")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        recording = import_log(
+        trial = import_log_to(  # read, checked and written a block at a time
+            args.output,
             args.src,
             kind=args.kind,
             joint=args.joint,
@@ -91,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
             name=args.name,
             controller=controller,
             gravity=None if args.gravity is None else args.gravity == "on",
+            force=args.force,
         )
     for w in caught:  # one line each, without Python's file:line prefix
         print(f"diffsim import: warning: {printable(w.message)}", file=sys.stderr)
@@ -102,13 +103,11 @@ def run(args: argparse.Namespace) -> int:
             'e.g. --controller \'{"type": "cascade", "kp": ..., "kv": ...}\'',
             file=sys.stderr,
         )
-    write_recording(args.output, recording, force=args.force)
-    trial = recording.trials[0]
     print(
         printable(
             f"wrote {args.output}: trial {trial.name!r} ({trial.kind}, {trial.joint}), "
-            f"{trial.time.size} samples over {trial.duration:.6g} s, "
-            + ", ".join(f"{role} [{c.unit}]" for role, c in trial.channels.items())
+            f"{trial.samples} samples over {trial.last - trial.first:.6g} s, "
+            + ", ".join(f"{role} [{unit}]" for role, unit in trial.units.items())
         )
     )
     return 0

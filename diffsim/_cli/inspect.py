@@ -7,7 +7,6 @@ import argparse
 HELP = "show the trials, rates, gaps and channel ranges of a recording (or a ROS 2 bag's topics)"
 COMPILES = False  # no JAX programs: no compilation cache
 
-GAP_FACTOR = 1.5  # a spacing above 1.5 x the median is a gap (a dropped sample at least)
 JITTER_TOLERANCE = 1e-3  # as diffsim.importers.clock: below it the clock is a grid
 
 
@@ -16,45 +15,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
-def summary(recording) -> list[dict]:
-    """Per trial: name, kind, joint, duration [s], rate [Hz], samples, gaps, channels."""
-    import numpy as np
-
-    out = []
-    for trial in recording.trials:
-        spacing = np.diff(trial.time)
-        median = float(np.median(spacing))
-        gaps = np.flatnonzero(spacing > GAP_FACTOR * median)
-        clock = _clock(trial.time)
-        out.append(
-            {
-                "name": trial.name,
-                "kind": trial.kind,
-                "joint": trial.joint,
-                "duration": trial.duration,
-                "rate": 1.0 / median,
-                "samples": int(trial.time.size),
-                "gaps": [{"time": float(trial.time[k]), "length": float(spacing[k])} for k in gaps],
-                "jitter": clock.jitter,
-                "channels": {
-                    role: {
-                        "unit": c.unit,
-                        "min": float(np.min(c.values)),
-                        "max": float(np.max(c.values)),
-                    }
-                    for role, c in trial.channels.items()
-                },
-                "metadata": dict(trial.metadata),
-            }
-        )
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from .._mcap import read_recording
+    from .._mcap import summarise_recording
     from ..importers.ros2 import bag_summary, is_ros2
 
     path = Path(args.recording)
@@ -65,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             _print_bag(path, bag)
         return 0
-    trials = summary(read_recording(args.recording))
+    trials = summarise_recording(args.recording)  # message by message: constant memory
     if args.json:
         print(json.dumps(trials, indent=2))
     else:
@@ -102,12 +67,6 @@ def _print(trials: list[dict]) -> None:
         for key in ("source", "controller", "gravity", "time"):
             if key in t["metadata"]:
                 console.print(f"{key}: {markup(json.dumps(t['metadata'][key]))}", soft_wrap=True)
-
-
-def _clock(time):
-    from ..importers.clock import clock
-
-    return clock(time)
 
 
 def _print_bag(path, topics: list[dict]) -> None:

@@ -1,5 +1,5 @@
-"""Delimited text logs (CSV, TXT), read as a stream: memory grows with the float64 values of
-the mapped columns, not with the file's text.
+"""Delimited text logs (CSV, TXT), read as a stream: a block of rows at a time, in memory that
+does not grow with the file (the sample -> line map waits in a temporary file).
 
 Lines are read one at a time and parsed in blocks of `_BLOCK` rows straight into float64
 arrays; every check of the whole-file reader is kept, each naming the 1-based file line: the
@@ -19,6 +19,7 @@ import numpy as np
 
 from .._errors import InputError
 from .sources import finite_scale
+from .spill import Spill
 
 _DELIMITERS = (",", "\t", ";")  # else runs of whitespace
 _SNIFF_LINES = 50  # data lines the delimiter is chosen from
@@ -40,35 +41,33 @@ class TextSource:
         if not all(_is_number(c) for c in first):
             self.header = [c.strip("\"'") for c in first]
             head = head[1:]
-        rows = itertools.chain(head, lines)
-        wanted = {j: s for s in sources for j in (self._index(s),)}
-        self._values, self.lines = self._read(rows, wanted)
-        self.samples = self.lines.size
+        self._rows = itertools.chain(head, lines)
+        self._sources = list(sources)
+        for source in self._sources:
+            self._index(source)  # an unknown column is refused before any data is read
+        self._lines = Spill(1)  # the file line of each sample, for `locate`
 
     def _split(self, line: str) -> list[str]:
         if self.delimiter is None:
             return line.split()
         return [c.strip() for c in line.split(self.delimiter)]
 
-    def _read(
-        self, rows: Iterator[tuple[int, str]], wanted: dict[int, str]
-    ) -> tuple[dict[int, np.ndarray], np.ndarray]:
-        """Columns `wanted` [samples] and each sample's file line [samples], in blocks."""
-        blocks: dict[int, list[np.ndarray]] = {j: [] for j in wanted}
-        line_blocks: list[np.ndarray] = []
+    def blocks(self) -> Iterator[dict[str, np.ndarray]]:
+        """The columns `sources` [rows], a block of rows at a time, once: every check of a
+        row made as its block is read, the file's own at the end (a header row without data
+        rows, decimal commas)."""
         shape = _Shape(self.delimiter, self.path)
-        for block in _batched(rows, _BLOCK):
+        wanted = {s: self._index(s) for s in self._sources}
+        for block in _batched(self._rows, _BLOCK):
             cells = [(n, self._split(line)) for n, line in block]
             shape.check(cells)
-            for j in wanted:
-                blocks[j].append(self._parse(cells, j))
-            line_blocks.append(np.fromiter((n for n, _ in cells), np.int64, len(cells)))
+            values = {s: self._parse(cells, j) for s, j in wanted.items()}
+            self._lines.add(np.fromiter((n for n, _ in cells), np.float64, len(cells)))
             del block, cells  # else alive while the next block is read: twice the strings
-        if not line_blocks:
+            yield values
+        if not self._lines.count:
             raise InputError("a header row but no data rows", path=self.path)
         shape.finish()
-        values = {j: np.concatenate(b) for j, b in blocks.items()}
-        return values, np.concatenate(line_blocks)
 
     def _parse(self, cells: list[tuple[int, list[str]]], j: int) -> np.ndarray:
         """Column `j` of a block; `InputError` at its first bad cell."""
@@ -121,12 +120,13 @@ class TextSource:
     def describe(self, source: str) -> str:
         return self._describe(self._index(source))
 
-    def locate(self, k: int) -> str:
-        return f"line {self.lines[k]}"
+    def close(self) -> None:
+        """Drop the sample -> line map (a temporary file)."""
+        self._lines.close()
 
-    def column(self, source: str) -> np.ndarray:
-        """The column's values as float64 [samples] (one of the `sources` read)."""
-        return self._values[self._index(source)]
+    def locate(self, k: int) -> str:
+        """The file line of sample `k` (of the blocks read)."""
+        return f"line {int(self._lines.row(k)[0])}"
 
     def scale(self, text: str, role: str) -> float:
         try:
