@@ -89,9 +89,10 @@ def streamed_clock(times: Times, period: float | None = None) -> Clock:
             worst, worst_at = float(deviation[j]), k0 + j + 1
         rest = np.delete(deviation, g)
         squares, kept = squares + float(np.sum(rest**2)), kept + rest.size
-        gaps.append(g + k0)
-        gap_times.append(time[g])
-        gap_lengths.append(spacing[g])
+        if g.size:  # the lists grow with the gaps only
+            gaps.append(g + k0)
+            gap_times.append(time[g])
+            gap_lengths.append(spacing[g])
     jitter = math.sqrt(squares / kept) if kept else 0.0
     return Clock(
         period,

@@ -40,8 +40,9 @@ class Spill:
         self._file.write(rows.tobytes())
         self.count += rows.shape[0]
 
-    def blocks(self, rows: int = ROWS) -> Iterator[np.ndarray]:
-        """The rows in order, [<= rows, width] at a time."""
+    def blocks(self, rows: int | None = None) -> Iterator[np.ndarray]:
+        """The rows in order, [<= rows (default `ROWS`), width] at a time."""
+        rows = rows or ROWS
         self._file.seek(0)
         left = self.count
         while left > 0:
@@ -50,7 +51,7 @@ class Spill:
             left -= n
             yield block.reshape(n, self.width)
 
-    def column(self, j: int, rows: int = ROWS) -> Iterator[np.ndarray]:
+    def column(self, j: int, rows: int | None = None) -> Iterator[np.ndarray]:
         """Column `j` in blocks [<= rows]."""
         for block in self.blocks(rows):
             yield block[:, j].copy()
