@@ -78,3 +78,73 @@ def test_identify_exits_2_naming_a_metric_gone_wrong(tmp_path, monkeypatch):
     assert code == 0, err
     assert "null" not in out.read_text()
     assert json.loads(out.read_text())["trials"]
+
+
+def _tuned(performance: dict, margin: float):
+    """A feasible PD tuning result as `tune.tune` returns it, with the figures given."""
+    from tune._optimise import TunedGains
+
+    constraint = {"margin": margin, "unit": "dB", "required": 6.0, "ok": True}
+    return TunedGains(
+        structure="pd",
+        task="track",
+        objective_name="tracking",
+        sample_period=1e-3,
+        kind="rotary",
+        status="feasible",
+        binding=None,
+        gains={"kp": 20.0, "kd": 0.1},
+        baseline={"kp": 30.0, "kd": 0.1},
+        performance=performance,
+        baseline_performance={"objective": 2.0, "rmse": 0.02},
+        constraints={"gain_margin_kh_100": constraint},
+        baseline_constraints={"gain_margin_kh_100": dict(constraint, margin=1.0)},
+        robust=None,
+        optimiser={
+            "converged": True,
+            "iterations": 3,
+            "stop": "tolerance",
+            "multipliers": {},
+            "residual": 1e-9,
+            "tol": 1e-6,
+            "complementarity": 0.0,
+            "max_violation": -1.0,
+        },
+        warnings=(),
+        traces={},
+    )
+
+
+def _tune_cli(tmp_path, monkeypatch, result) -> tuple[int, str, object]:
+    import tune
+
+    model = tmp_path / "MODEL.json"
+    joint = diffsim.Joint(inertia=0.07, damping=0.4)
+    document = diffsim.model_document(
+        joint, controller=diffsim.controllers.PD(30.0, 0.1), sample_rate=1000.0
+    )
+    model.write_text(json.dumps(document))
+    monkeypatch.setattr(tune, "tune", lambda *a, **k: result)  # the tuning's figures, given
+    out = tmp_path / "GAINS.json"
+    code, err = _cli("tune", model, "--rate", 1000, "--task", "track", "--duration", 0.1, "-o", out)
+    return code, err, out
+
+
+def test_tune_exits_2_naming_a_metric_gone_wrong(tmp_path, monkeypatch):
+    # GAINS.json was built with the lenient jsonable: a NaN metric reached the file as null,
+    # exit 0. Now: exit 2 naming the field, and no file.
+    result = _tuned({"objective": 1.0, "rmse": math.nan}, margin=3.0)
+    code, err, out = _tune_cli(tmp_path, monkeypatch, result)
+    assert code == 2, err
+    assert "performance.rmse is nan" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_an_infinite_margin_is_null_where_the_document_says_so(tmp_path, monkeypatch):
+    # A loop without a phase crossover has an infinite gain margin: an answer, not an error.
+    result = _tuned({"objective": 1.0, "rmse": 0.01}, margin=math.inf)
+    code, err, out = _tune_cli(tmp_path, monkeypatch, result)
+    assert code == 0, err
+    constraint = json.loads(out.read_text())["constraints"]["gain_margin_kh_100"]
+    assert constraint["margin"] is None and constraint["margin_infinite"] == "+inf"
+    assert diffsim.documents.gains.read_gains(out)["gains"]["kp"]["value"] == 20.0

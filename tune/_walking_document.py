@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 
 from diffsim import leg
-from diffsim._files import jsonable
 from diffsim.documents.gains import VERSION as GAINS_VERSION
 
+from ._document import strict_document
 from ._walking import JOINTS, STATES, WalkingTuned
 
 
@@ -45,7 +45,7 @@ def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -
         "optimiser": result.optimiser,
     }
     doc.update(extra or {})
-    return jsonable(doc)
+    return strict_document(doc)
 
 
 def _named(gains: leg.WalkingGains) -> dict[str, dict[str, Any]]:
