@@ -4,7 +4,9 @@ line, no traceback, nothing written; a legitimate input: exit 0; never "internal
 
     PYTHONPATH=$PWD python benchmarks/attacks.py [--only SUBSTRING]
 
-Prints one line per attack and the totals; exits 1 if any attack was not handled. The slow
+Prints one line per attack and the totals; exits 1 if any attack was not handled. Its files
+live in one /tmp/diffsim-attacks-* folder, removed at the end (also on a failure, Ctrl-C or
+SIGTERM). The slow
 ones (an identify --mcmc to make a real MODEL.json, the report mutations) take a few minutes.
 """
 
@@ -16,6 +18,8 @@ import io
 import json
 import os
 import shlex
+import shutil
+import signal
 import stat
 import sys
 import tempfile
@@ -44,6 +48,8 @@ def cli(argv) -> tuple[int, str, str]:
             code = main(argv)
         except SystemExit as e:  # argparse
             code = e.code
+    if code in (130, 143):  # the CLI took a Ctrl-C or SIGTERM meant for this run: stop it
+        raise SystemExit(code)
     return code, out.getvalue(), err.getvalue()
 
 
@@ -296,10 +302,31 @@ def run(only: str | None) -> int:
     return 0 if handled == len(RESULTS) else 1
 
 
-if __name__ == "__main__":
-    import jax
+def _remove_workspace(*_) -> None:
+    """Remove W, whatever it holds (a FIFO, links, read-only files): also when an attack
+    fails or the run is stopped (Ctrl-C, SIGTERM)."""
+    os.chdir(Path(__file__).resolve().parents[1])  # never inside W while removing it
+    shutil.rmtree(W, onerror=_writable_and_again)
 
-    jax.config.update("jax_enable_x64", True)
+
+def _writable_and_again(function, path, _) -> None:
+    with contextlib.suppress(OSError):
+        os.chmod(Path(path).parent, stat.S_IRWXU)
+        os.chmod(path, stat.S_IRWXU)
+        function(path)
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that `finally` runs
     parser = argparse.ArgumentParser()
     parser.add_argument("--only")
-    sys.exit(run(parser.parse_args().only))
+    only = parser.parse_args().only
+    try:
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+        code = run(only)
+    finally:
+        _remove_workspace()
+    print(f"removed {W}")
+    sys.exit(code)
