@@ -132,3 +132,72 @@ def test_every_stderr_line_is_sanitised(tmp_path, capsys):
     code, _, err = _run(["inspect", evil], capsys)
     assert code == 2 and "\x1b" not in err and "a\\x1b[2Jb.mcap" in err
     assert json.dumps(err)  # one line of printable text
+
+
+def test_an_epoch_millisecond_time_column_imports_and_reads_back(tmp_path, capsys):
+    # Milliseconds since 1970 taken as seconds: 1.7e12 s, whose log times in ns overflow a
+    # uint64 (mcap's struct.error). The writer shifts the log times to start at the first
+    # sample; the times themselves are kept to the bit.
+    src = tmp_path / "epoch.csv"
+    t = 1.7e12 + np.arange(50) * 1.0
+    src.write_text("t,q\n" + "".join(f"{float(v)!r},{0.01 * k}\n" for k, v in enumerate(t)))
+    out = tmp_path / "o.mcap"
+    code, printed, err = _run(["import", src, "-o", out, "--kind", "step", "--channel", "time=t", "--channel", "position=q"], capsys)  # fmt: skip
+    assert code == 0, err
+    from diffsim._mcap import read_recording
+
+    assert np.array_equal(read_recording(out).trials[0].time, t)
+    code, printed, err = _run(["inspect", out], capsys)
+    assert code == 0 and "50 samples, 49 s at 1 Hz" in printed, err
+
+
+def test_a_recording_of_more_messages_than_diffsim_reads_is_refused(tmp_path, monkeypatch):
+    # 10 M tiny messages in a 32 KB file took 182 s and 2.4 GB: the count is bounded as the
+    # messages come, by read_recording and by inspect's summary alike.
+    from diffsim import _mcap
+    from diffsim._recording import Recording
+
+    path = tmp_path / "r.mcap"
+    t = np.arange(300) / 1000
+    _mcap.write_recording(path, Recording((Trial("a", "chirp", "rotary", t, {"position": Channel(t, "rad")}),)))  # fmt: skip
+    monkeypatch.setattr(_mcap, "MAX_MESSAGES", 299)
+    for read in (_mcap.read_recording, _mcap.summarise_recording):
+        with pytest.raises(InputError, match="more than 3e\\+02 messages"):
+            read(path)
+
+
+def test_a_posterior_past_the_sample_bound_or_inflating_past_the_byte_bound_is_refused(tmp_path, monkeypatch):  # fmt: skip
+    from diffsim._files import read_npz
+    from diffsim.documents import posterior
+
+    path = tmp_path / "p.npz"
+    np.savez(path, samples=np.full((101, 2), 0.5), names=["damping", "inertia"])
+    monkeypatch.setattr(posterior, "MAX_SAMPLES", 100)
+    with pytest.raises(InputError, match="holds 101 samples; tuning takes at most 100"):
+        posterior.load_posterior(path, {"damping": {}, "inertia": {}})
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, samples=np.zeros((1_000_000, 2)))  # 16 MB of zeros in 16 KB
+    assert bomb.stat().st_size < 100_000
+    with pytest.raises(InputError, match="would inflate to 0.016 GB.*a zip bomb"):
+        read_npz(bomb, "posterior", max_bytes=10**6)  # read from the zip directory alone
+
+
+def test_a_short_reference_spanning_1e7_s_is_refused_before_any_work(tmp_path, capsys):
+    # Four samples, 1 kHz median spacing, then a jump to t = 1e7 s: as `tune --reference` it
+    # asks for 1e10 samples (OOM-killed at 23 GB before the bound).
+    import diffsim
+    from diffsim._mcap import write_recording
+    from diffsim._recording import Recording
+
+    t = np.array([0.0, 0.001, 0.002, 1e7])
+    zeros = {r: Channel(np.zeros(4), "rad") for r in ("position", "reference")}
+    ref = tmp_path / "ref.mcap"
+    write_recording(ref, Recording((Trial("r", "chirp", "rotary", t, zeros),)))
+    model = tmp_path / "m.json"
+    joint = diffsim.Joint(inertia=0.07, damping=0.4)
+    document = diffsim.model_document(joint, controller=diffsim.controllers.PD(30.0, 0.1), sample_rate=1000.0)  # fmt: skip
+    model.write_text(json.dumps(document))
+    out = tmp_path / "g.json"
+    code, _, err = _run(["tune", model, "--rate", 1000, "--task", "track", "--reference", ref, "-o", out], capsys)  # fmt: skip
+    assert code == 2 and err.count("\n") == 1 and "1e+10 integrator steps, beyond" in err, err
+    assert not out.exists()
