@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A large CSV import and `inspect` of the result, before and after, in one run (issue 20):
-# wall time and peak RSS (/usr/bin/time -v) of each step.
+# wall time, CPU time and peak RSS (/usr/bin/time -v) of each step, one process at a time.
 #
 #   benchmarks/import_scale.sh ROWS BEFORE_TREE [AFTER_TREE]
 #
@@ -26,10 +26,12 @@ measure() {  # label tree command...
     local label=$1 tree=$2; shift 2
     (cd "$tree" && PYTHONPATH=$tree /usr/bin/time -v "$python" -m diffsim "$@") \
         >"$work/out" 2>"$work/err" || { echo "$label failed:"; tail -3 "$work/err"; return; }
-    local wall rss
+    local wall user rss
     wall=$(grep "Elapsed (wall" "$work/err" | awk '{print $NF}')
+    user=$(grep "User time" "$work/err" | awk '{print $NF}')
     rss=$(grep "Maximum resident" "$work/err" | awk '{print $NF}')
-    echo "$label: wall $wall, peak RSS $((rss / 1024)) MB"
+    # CPU (user) seconds besides the wall clock: on a shared machine the wall is its load's
+    echo "$label: wall $wall, user ${user} s, peak RSS $((rss / 1024)) MB"
 }
 for side in before after; do
     tree=$before; [[ $side == after ]] && tree=$after
