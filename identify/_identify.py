@@ -38,7 +38,7 @@ from collections.abc import Callable, Mapping, Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from diffsim import InputError, Trial
+from diffsim import InputError, SimulationError, Trial
 from diffsim.documents.model import terms_for
 
 from . import _adequacy, _selection
@@ -53,7 +53,7 @@ from ._traces import response_trace
 from .bayes._log_posterior import FitProblem
 from .initial._frequency_response import fit_first_order, frequency_response
 from .initial._starts import DIP, NESTS, check_start, nested_start, start_values
-from .lsq import _bootstrap, _multistart
+from .lsq import _bootstrap, _multistart, _shared
 from .lsq._covariance import with_step_bias
 from .lsq._output_error import Layout, TrialProblem, fit_output_error, split, trial_problem
 from .lsq._summary import check_finite, substep_check, summarise, trial_report
@@ -134,8 +134,11 @@ def identify(
             say(f"frequency response of {t.name}")
             response[t.name] = _chirp_response(t)
     fits = {}
+    # auto: viscous and Coulomb run in the Stribeck fit's program; a lone Stribeck fit starts
+    # from a Coulomb fit run there too (`_shared`).
+    share = friction in ("auto", _shared.HOST)
     setup = _Setup(joint, dict(fix or {}), dict(bounds or {}), dict(start or {}), options, delay,
-                   seed)  # fmt: skip
+                   seed, share)  # fmt: skip
     models = MODELS if friction == "auto" else (friction,)
     known = {n for m in models for n in _names(m, data, joint)}
     unknown = sorted(set(setup.start) - known)
@@ -145,9 +148,11 @@ def identify(
             f"(they have: {', '.join(sorted(known))})",
             parameter="start",
         )
+    starts = _nested_start(friction, data, setup, say)
     for model in models:
         say(f"fitting {model} friction")
-        fits[model] = _fit_model(model, data, setup, nested=fits.get(NESTS.get(model, "")))
+        nested = fits.get(NESTS.get(model, ""), starts.get(NESTS.get(model, "")))
+        fits[model] = _fit_model(model, data, setup, nested=nested)
     chosen = fits[_selection.choose({m: f.criteria for m, f in fits.items()})]
     # What was done to the recorded trials (resampled, cut at a release) or left unused.
     trial_notes = [n for t in data + held_out for n in t.notes]
@@ -158,7 +163,7 @@ def identify(
         else:
             blocks = [max(1, round(bootstrap_block / t.sample_period)) for t in data]
         chosen = _bootstrapped(chosen, data, blocks, bootstrap, seed, options, say)
-    chosen = _substeps(chosen, setup)
+    chosen = _substeps(chosen, setup, data)
     validation = []
     for t in held_out:
         say(f"validating on {t.name}")
@@ -218,6 +223,22 @@ class _Setup:
     options: FitOptions
     delay: bool
     seed: int
+    share: bool = False  # nested models in the Stribeck fit's compiled program (`_shared`)
+
+
+def _nested_start(friction, data, setup: _Setup, say) -> dict[str, ModelFit]:
+    """A lone Stribeck fit's nested start: a Coulomb fit in the Stribeck program (no compile
+    of its own), whose optimum the Stribeck fit also starts from. On the shipped free swing the
+    equation-error start alone ends in a basin of its own (cost 2.10e7 against Coulomb's
+    3.66e5). {} where it does not apply, or where the Coulomb fit diverges (the Stribeck fit
+    then starts from its own start alone, as it would have)."""
+    if friction != _shared.HOST or not _shared.shareable("coulomb", setup.fix):
+        return {}
+    say("fitting coulomb friction (where the stribeck fit also starts)")
+    try:
+        return {"coulomb": _fit_model("coulomb", data, setup)}
+    except SimulationError:
+        return {}
 
 
 def _torque_scale_unknown(data: Sequence[TrialData], fix: Mapping[str, float]) -> bool:
@@ -314,19 +335,18 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
     problems = tuple(_problems(data, setup.joint, options, setup.delay))
     layout = _layout(model, setup.joint, data, options, problems, fixed)
     x0 = np.concatenate([param.internal(start), np.zeros(sum(layout.sizes))])
+    program = _program(param, problems, layout, data, setup)
+    solver = {"rtol": _FTOL, "atol": options.tolerance, "max_steps": options.max_steps}
 
     def solve(x, steps=options.max_steps):
-        return fit_output_error(
-            x, param, problems, layout, rtol=_FTOL, atol=options.tolerance, max_steps=steps
-        )
+        return program.solve(x, **dict(solver, max_steps=steps))
 
     # One evaluation (no step) first: a start where the simulation diverges is no fit at all.
     check_finite(solve(x0, 0), param, data, "at the fit's start")
     fit, restarts = solve(x0), []
     if options.multistart:
         starts = _multistart.sobol_starts(param, x0, options.multistart, seed=setup.seed)
-        fit, log = _multistart.batched(fit, starts, param, problems, layout, rtol=_FTOL,
-                                       atol=options.tolerance, max_steps=options.max_steps)  # fmt: skip
+        fit, log = _multistart.batched(fit, starts, lambda s: program.solve_batch(s, **solver))
         restarts.append(log)
     if nested is not None and nested.problem is not None:
         fit = _from_nested(solve, fit, param, start, nested, restarts)
@@ -340,13 +360,21 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
     return dataclasses.replace(summary, x0=x0)
 
 
-def _substeps(fit: ModelFit, setup: _Setup) -> ModelFit:
+def _program(param, problems, layout, data, setup: _Setup) -> _shared.Program:
+    """Where a fit of `layout.friction` runs: the Stribeck fit's program if it nests in it and
+    `setup.share`, else its own."""
+    share = setup.share and _shared.shareable(layout.friction, setup.fix)
+    names = _names(_shared.HOST, data, setup.joint) if share else None
+    return _shared.program(param, problems, layout, host_names=names, bounds=setup.bounds)
+
+
+def _substeps(fit: ModelFit, setup: _Setup, data) -> ModelFit:
     """The chosen fit's trial reports with the step's effect on them (`substep_check`), and
     its std and intervals widened by the step's bias (`_covariance.with_step_bias`)."""
     p = fit.problem
     options = setup.options
-    at = fit_output_error(p.x, p.param, p.problems, p.layout, rtol=_FTOL,
-                          atol=options.tolerance, max_steps=0)  # fmt: skip  # same program
+    program = _program(p.param, p.problems, p.layout, data, setup)  # the fit's own program
+    at = program.solve(p.x, rtol=_FTOL, atol=options.tolerance, max_steps=0)
     trials, bias = substep_check(at, p, fit.trials, fit.std)
     std = dict(fit.std) | {n: with_step_bias(fit.std[n], abs(b)) for n, b in bias.items()}
     boot = {}

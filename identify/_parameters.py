@@ -30,7 +30,7 @@ from collections.abc import Mapping
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from diffsim import InputError, friction
 from diffsim.documents.model import _NONNEGATIVE as _MODEL_NONNEGATIVE
@@ -93,6 +93,13 @@ class Parameterisation(eqx.Module):
 
     Names and transform kinds are static; scales, centres, bounds and fixed values are array
     leaves, so fits from different starting points share one compiled function.
+
+    A coordinate may be held (`held` 1, `embed`): its value is then `held_value` plus
+    `tie_weight` times the value of free coordinate `tie`, whatever x says, so its Jacobian
+    column is zero and the solver never moves it. A simpler friction model is so the Stribeck
+    law with some terms held (viscous: no Coulomb, no dip; Coulomb: static = coulomb), and its
+    fit shares the Stribeck fit's compiled program (`identify.lsq._shared`). The mask is array
+    leaves, not structure: it does not recompile.
     """
 
     free: tuple[str, ...] = eqx.field(static=True)
@@ -103,22 +110,42 @@ class Parameterisation(eqx.Module):
     low: Float[Array, " free"]
     high: Float[Array, " free"]
     fixed_values: Float[Array, " fixed"]
+    held: Float[Array, " free"]
+    held_value: Float[Array, " free"]
+    tie: Int[Array, " free"]
+    tie_weight: Float[Array, " free"]
 
     def physical(self, x: Float[Array, " free"]) -> dict:
         """name -> value (JAX scalars) of every parameter, from the unconstrained vector."""
-        values = {
-            n: _forward(k, x[i], self.scale[i], self.center[i], self.low[i], self.high[i])
-            for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True))
-        }
+        values = {}
+        if self.free:
+            p = jnp.stack(
+                [
+                    _forward(k, x[i], self.scale[i], self.center[i], self.low[i], self.high[i])
+                    for i, k in enumerate(self.kinds)
+                ]
+            )
+            p = jnp.where(self.held > 0, self.held_value + self.tie_weight * p[self.tie], p)
+            values = {n: p[i] for i, n in enumerate(self.free)}
         values.update({n: self.fixed_values[i] for i, n in enumerate(self.fixed)})
         return values
 
     def values(self, x) -> dict[str, float]:
         """`physical` in numpy floats (no JAX dispatch: for summaries after a fit)."""
-        out = {}
         a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
-        for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True)):
-            out[n] = float(_forward(k, np.float64(x[i]), *(float(v[i]) for v in a), xp=np))
+        p = np.array(
+            [
+                float(_forward(k, np.float64(x[i]), *(float(v[i]) for v in a), xp=np))
+                for i, k in enumerate(self.kinds)
+            ]
+        )
+        if p.size:
+            held = np.asarray(self.held) > 0
+            tied = (
+                np.asarray(self.held_value) + np.asarray(self.tie_weight) * p[np.asarray(self.tie)]
+            )
+            p = np.where(held, tied, p)
+        out = {n: float(p[i]) for i, n in enumerate(self.free)}
         fixed = np.asarray(self.fixed_values)
         out.update({n: float(fixed[i]) for i, n in enumerate(self.fixed)})
         return out
@@ -126,9 +153,10 @@ class Parameterisation(eqx.Module):
     def internal(self, values: Mapping[str, float]) -> np.ndarray:
         """The unconstrained vector of physical `values` [free]."""
         a = [np.asarray(v) for v in (self.scale, self.center, self.low, self.high)]
+        held = np.asarray(self.held) > 0
         return np.array(
             [
-                _inverse(k, float(values[n]), *(float(v[i]) for v in a))
+                0.0 if held[i] else _inverse(k, float(values[n]), *(float(v[i]) for v in a))
                 for i, (n, k) in enumerate(zip(self.free, self.kinds, strict=True))
             ]
         )
@@ -141,7 +169,7 @@ class Parameterisation(eqx.Module):
         for i, kind in enumerate(self.kinds):
             scale, _, low, high = (float(v[i]) for v in a)
             out[i] = _slope(kind, float(x[i]), scale, low, high)
-        return out
+        return np.where(np.asarray(self.held) > 0, 0.0, out)  # a tie's slope is off-diagonal
 
 
 def _slope(kind: str, x: float, scale: float, low: float, high: float) -> float:
@@ -188,13 +216,68 @@ def parameterise(
         low.append(lo)
         high.append(hi)
     names_fixed = tuple(sorted(fixed))
+    k = len(free)
     return Parameterisation(
         free,
         tuple(kinds),
         names_fixed,
         *(jnp.asarray(np.array(v, dtype=np.float64)) for v in (scale, center, low, high)),
         jnp.asarray(np.array([fixed[n] for n in names_fixed], dtype=np.float64)),
+        *_unheld(k),
     )
+
+
+def _unheld(k: int) -> tuple:
+    """The mask leaves of `k` coordinates none of which is held."""
+    zeros = jnp.asarray(np.zeros(k))
+    return zeros, zeros, jnp.asarray(np.arange(k)), zeros  # the dtypes `embed`'s are
+
+
+def embed(
+    param: Parameterisation,
+    names: tuple[str, ...],
+    held: Mapping[str, float | str],
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+) -> tuple[Parameterisation, np.ndarray]:
+    """`param` inside the parameterisation of a richer model's `names`: the names `param` does
+    not free are held, each at a value, or (a string) equal to one of param's free parameters.
+
+    Returns the richer parameterisation and where param's free coordinates sit in its x [k].
+    Each shared coordinate keeps param's transform and scale, so an x of param, its held
+    coordinates inserted (at any value: they are inert), is the same point.
+    """
+    bounds = dict(bounds or {})
+    free = tuple(n for n in names if n not in param.fixed)
+    extra = [n for n in free if n not in param.free]
+    if set(param.free) - set(free) or set(extra) != set(held):
+        raise ValueError(
+            f"cannot embed {param.free} in {free} holding {tuple(held)}: the names must be "
+            "the richer model's less the held ones"
+        )
+    a = [np.asarray(v) for v in (param.scale, param.center, param.low, param.high)]
+    kinds, arrays = [], [[], [], [], [], [], [], [], []]
+    for i, n in enumerate(free):
+        if n in param.free:
+            j = param.free.index(n)
+            kinds.append(param.kinds[j])
+            row = [*(float(v[j]) for v in a), 0.0, 0.0, i, 0.0]
+        else:
+            lo, hi = bounds.get(n, (0.0, 0.0))
+            kinds.append(_kind_and_scale(n, 1.0, bounds.get(n))[0])
+            h = held[n]
+            tie = (free.index(h), 1.0, 0.0) if isinstance(h, str) else (i, 0.0, float(h))
+            if isinstance(h, str) and h not in param.free:
+                raise ValueError(f"{n} is tied to {h!r}, which is not free")
+            row = [1.0, 0.0, lo, hi, 1.0, tie[2], tie[0], tie[1]]
+        for column, value in zip(arrays, row, strict=True):
+            column.append(value)
+    f64 = lambda v: jnp.asarray(np.array(v, dtype=np.float64))  # noqa: E731
+    host = Parameterisation(
+        free, tuple(kinds), param.fixed, *(f64(v) for v in arrays[:4]), param.fixed_values,
+        f64(arrays[4]), f64(arrays[5]), jnp.asarray(np.array(arrays[6], dtype=int)),
+        f64(arrays[7]),
+    )  # fmt: skip
+    return host, np.array([free.index(n) for n in param.free], dtype=int)
 
 
 def check_physical(fix: Mapping[str, float], bounds: Mapping[str, tuple[float, float]]) -> None:

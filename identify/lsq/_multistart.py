@@ -40,7 +40,6 @@ import numpy as np
 import scipy.stats
 
 from .._parameters import Parameterisation
-from ._output_error import fit_output_error_batch
 
 # Parameters whose cost is a washboard (restarted along), where free.
 WASHBOARD = ("stribeck_velocity",)
@@ -125,9 +124,10 @@ def sobol_starts(param: Parameterisation, x0: np.ndarray, count: int, *, seed: i
     return out
 
 
-def batched(fit, starts: np.ndarray, param, problems, layout, **solve) -> tuple[object, dict]:
-    """The better of `fit` and the best of the batched solves from `starts`, and a log."""
-    best, costs, converged = fit_output_error_batch(starts, param, problems, layout, **solve)
+def batched(fit, starts: np.ndarray, solve_batch: Callable) -> tuple[object, dict]:
+    """The better of `fit` and the best of the batched solves from `starts` (`solve_batch(starts)
+    -> (best fit, costs, converged)`: `_output_error.fit_output_error_batch`), and a log."""
+    best, costs, converged = solve_batch(starts)
     better = math.isfinite(best.cost) and best.cost < fit.cost
     log = {
         "start": f"multistart of {len(starts)} (Sobol, within {SPREAD:g}x)",
