@@ -9,9 +9,13 @@ The pipeline, per friction model:
    states for multiple shooting, sensor offsets, optional input delays); with
    `FitOptions.multistart` also from a space-filling set of starts in one batched solve; a
    model that nests a simpler one fitted before it (Stribeck > Coulomb > viscous, under
-   `friction="auto"`) also from that one's optimum, so it never ends with a higher cost; a
-   Stribeck fit is restarted along `stribeck_velocity` until no restart lowers the cost
-   (`_multistart`). A simulation that diverges at the start or at the optimum is an error;
+   `friction="auto"`, and a lone Stribeck fit from a Coulomb fit made for it) also from that
+   one's optimum, so it never ends with a higher cost; a Stribeck fit is restarted along
+   `stribeck_velocity` until no restart lowers the cost (`_multistart`). Under "auto" (and for
+   a lone Stribeck fit's Coulomb start) viscous and Coulomb run in the Stribeck fit's compiled
+   program with the terms they lack held (`_shared`): one compile for the three, each fit the
+   same as in its own program. A simulation that diverges at the start or at the optimum is an
+   error;
 3. a covariance robust to autocorrelated residuals (a HAC sandwich, `_covariance`), mapped to
    physical units by the chain rule of the transforms, gives standard deviations, 95 %
    intervals and correlations; the Gauss-Newton sigma^2 (J^T J)^-1 is reported beside it
