@@ -9,6 +9,7 @@
 # Cases: the shipped free swing (`--window 0.72:`) and a 10 s Stribeck chirp made by
 # `diffsim simulate` (seed 1; inertia 0.07, damping 0.4, coulomb 0.3, static 0.5,
 # stribeck_velocity 0.05). PYTHON (default python) runs each tree's own CLI, PYTHONPATH at it.
+# FIRST (default 1) is the first round's number (an even one starts with the after tree).
 # One line per run in OUT/times.tsv: case, friction, round, tree, commit, load, user, sys, wall.
 set -euo pipefail
 before=$(realpath "$1")
@@ -41,7 +42,7 @@ run() {  # case friction round label tree recording args...
         "$commit" "$load" "$user" "$sys" "$wall" "$rc" | tee -a "$out/times.tsv"
 }
 
-for round in $(seq 1 "$rounds"); do
+for round in $(seq "${FIRST:-1}" "$rounds"); do
     if ((round % 2)); then order=(before after); else order=(after before); fi
     for case in swing chirp; do
         for friction in stribeck auto; do
