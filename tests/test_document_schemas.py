@@ -62,3 +62,21 @@ def test_an_adequacy_that_is_not_an_object_with_a_text_verdict_is_refused(value)
     document["adequacy"] = value  # found: "replace ['adequacy']" (None) -> AttributeError
     with pytest.raises(InputError, match=r"^adequacy(\.verdict)?: expected"):
         check_report_document(document)
+
+
+@pytest.mark.parametrize("key", ["aic", "bic", "parameters"])
+def test_a_selection_criterion_without_what_the_table_prints_is_refused(key):
+    document = model_document()
+    document["criteria"] = {
+        "viscous": {"aic": 10.0, "bic": 12.0, "parameters": 2, "residuals": 500},
+        "coulomb": {"aic": 8.0, "bic": 11.0, "parameters": 3, "residuals": 500},
+    }
+    check_report_document(document)
+    # found: "delete ['criteria', 'viscous', 'parameters']" -> KeyError in the selection table
+    del document["criteria"]["viscous"][key]
+    with pytest.raises(InputError, match=rf"^criteria\.viscous\.{key}: missing"):
+        check_report_document(document)
+    document["criteria"]["viscous"][key] = 2.5
+    if key == "parameters":
+        with pytest.raises(InputError, match=r"^criteria\.viscous\.parameters: expected a whole"):
+            check_report_document(document)

@@ -303,7 +303,12 @@ def _report_schema():
             "adequacy": Obj({"verdict": String()}),
             "frequency_response": MapOf(Obj({"measured": ANY})),
             "optimiser": MapOf(ANY),
-            "criteria": MapOf(Obj({k: Number() for k in ("aic", "bic")}, ("aic", "bic"))),
+            "criteria": MapOf(
+                Obj(
+                    {"aic": Number(), "bic": Number(), "parameters": Number(0, integer=True)},
+                    ("aic", "bic", "parameters"),  # the report's selection table shows all three
+                )
+            ),
         },
         ("parameters",),
     )
