@@ -20,6 +20,7 @@ from tune._walking import (
     tune_walking,
     walking_constraints,
     walking_errors,
+    walking_start,
 )
 from tune._walking_document import gains_from_document
 
@@ -64,6 +65,19 @@ def test_passive_start_keeps_stiffness_and_cuts_damping(space):
     np.testing.assert_allclose(g.stiffness, expected_kp, rtol=1e-12)
     np.testing.assert_allclose(g.damping, B - MARGIN - expected_kp * T / 2, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(g.equilibrium, table.equilibrium)
+
+
+def test_walking_at_1_6_starts_from_the_leg_s_adapted_gains_not_table_v():
+    # Up to 1.3 m/s the start is Table IV/V; at 1.6 m/s what `simulate --trial walking`
+    # walks: push-off 0.04 s later, swing 0.02 s earlier, early-stance ankle at 0.045 rad
+    # (the numbers of diffsim.leg's adaptation, written out here).
+    assert _same(walking_start(1.1), leg.table_gains(1.1))
+    table, start = leg.table_gains(1.6), walking_start(1.6)
+    space = _space(leg.elery_joints(), start, T, MARGIN)
+    tuned = space.gains(jnp.asarray(space.passive_start(start)))
+    assert float(tuned.push_off_time) == pytest.approx(float(table.push_off_time) + 0.04)
+    assert float(tuned.swing_time) == pytest.approx(float(table.swing_time) - 0.02)
+    assert float(tuned.equilibrium[0, 1]) == pytest.approx(float(table.equilibrium[0, 1]) + 0.045)
 
 
 def test_table_gains_are_stable_but_not_passive():

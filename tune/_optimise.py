@@ -36,8 +36,8 @@ from diffsim._batch import batch_mesh
 from . import _objectives as O
 from ._loop import SampledLoop
 from ._options import Constraints, Solver, default_margin
-from ._problem import Problem, Static, constraint_names, objective_scale
-from ._solver import Progress, solve
+from ._problem import Problem, Static, constraint_names, curvature, objective_scale, stretch
+from ._solver import Progress, first_point, solve
 from ._verify import spread, traces, verify
 
 DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
@@ -181,15 +181,11 @@ def tune(
     box.update(dict(constraints.bounds))
     lower = np.array([box[n][0] for n in gain_names])
     upper = np.array([box[n][1] for n in gain_names])
-    scale = np.where(upper > 0, upper, 1.0)
     lag = SampledLoop.from_joint(joint, period).lag
-    a = np.zeros(len(gain_names))
-    a[gain_names.index("kp")] = lag * scale[gain_names.index("kp")]
-    a[gain_names.index("kd")] = scale[gain_names.index("kd")]
     # A hair inside, so rounding never leaves the tuned point on the wrong side.
     c = (damping - margin) * (1 - 1e-9)
     start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
-    x_start = jnp.asarray(np.array([start[n] for n in gain_names]) / scale)
+    gains_start = np.array([start[n] for n in gain_names])
     mesh = batch_mesh() if mesh is None else mesh
     rows, weights = spread(joints, samples is not None, mesh)
     static = Static(
@@ -200,17 +196,33 @@ def tune(
         float(task.torque_limit),
         float(task.velocity_limit),
     )
-    problem = Problem(
-        rows,
-        weights,
-        task,
-        jnp.asarray(scale),
-        jnp.asarray(a),
-        jnp.asarray(c),
-        (jnp.asarray(lower / scale), jnp.asarray(upper / scale)),
-        jnp.ones(()),
-    )
-    problem = problem._replace(reference=objective_scale(x_start, problem, static))
+
+    def scaled(scale, reference=None):
+        """The problem in coordinates x = gains / scale, and the baseline there."""
+        a = np.zeros(len(gain_names))
+        a[gain_names.index("kp")] = lag * scale[gain_names.index("kp")]
+        a[gain_names.index("kd")] = scale[gain_names.index("kd")]
+        bounds = (jnp.asarray(lower / scale), jnp.asarray(upper / scale))
+        problem = Problem(
+            rows,
+            weights,
+            task,
+            jnp.asarray(scale),
+            jnp.asarray(a),
+            jnp.asarray(c),
+            bounds,
+            jnp.ones(()) if reference is None else reference,
+        )
+        return problem, jnp.asarray(gains_start / scale)
+
+    # Box units first; then each coordinate stretched by sqrt of f's curvature where the
+    # iterates begin (`tune._problem.curvature`), so the first-order steps move every gain.
+    problem, x_start = scaled(np.where(upper > 0, upper, 1.0))
+    reference = objective_scale(x_start, problem, static)
+    problem = problem._replace(reference=reference)
+    h = curvature(first_point(x_start, problem, static), problem, static)
+    problem, x_start = scaled(np.asarray(problem.scale) / stretch(h), reference)
+    scale = np.asarray(problem.scale)
     outcome = solve(x_start, problem, static, solver, constraint_names(static), progress)
 
     def gains_of(x):
@@ -285,8 +297,10 @@ def tune(
             "iterations": outcome.iterations,
             "maxiter": solver.maxiter,
             "residual": outcome.residual,
-            "residual_definition": "||x - P(x - grad L(x))||, x = gains / upper bounds, "
-            "L = objective / the start's objective + augmented-Lagrangian terms",
+            "residual_definition": "||x - P(x - grad L(x))||, x = gains / scale (the upper "
+            "bounds over sqrt of the objective's curvature at the start: the coordinates "
+            "scales), L = objective / the start's objective + augmented-Lagrangian terms",
+            "scales": {n: float(v) for n, v in zip(gain_names, scale, strict=True)},
             "complementarity": outcome.complementarity,
             "complementarity_definition": "max_i |max(g_i, -lambda_i / mu)| (0 at a KKT point)",
             "start": gains_of(outcome.start),

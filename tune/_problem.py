@@ -1,7 +1,11 @@
 """The tuning problem as the optimiser sees it: scaled gains x, an objective f(x) and
 constraints g(x) <= 0, all through `diffsim.simulate` (vmapped over posterior samples).
 
-x are the gains divided by their upper bounds (every coordinate of order one); the feasible set
+x are the gains divided by their upper bounds and then stretched by the square root of the
+objective's curvature at the start (`curvature`): gains of very different magnitudes and
+sensitivities (K_p 50 N m/rad in a box to 750, K_d 0.1 N m s/rad) become coordinates along
+which f bends alike, so a first-order step moves every gain (in box units the condition number
+of the impedance cost is ~450, and K_d crawled); the feasible set
 X the optimiser projects onto is the passivity half-space cut by the gain box (closed form,
 `project_halfspace_box`). Everything else is a constraint g_i(x) <= 0 made dimensionless:
 
@@ -21,6 +25,7 @@ tightened by `SLACK`, so the multiplier method's approach from outside ends insi
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -75,10 +80,8 @@ def gains_of(x, problem: Problem, static: Static) -> dict:
 def terms(x, problem: Problem, static: Static) -> tuple[Float[Array, ""], Float[Array, " m"]]:
     """(f(x): the weighted mean task cost over samples / the start's, g(x) [m])."""
     g = gains_of(x, problem, static)
-    controller = O.build_controller(static.structure, g)
-    out = jax.vmap(lambda j: O.evaluate(j, controller, problem.task))(problem.joints)
+    f, out = _objective(x, problem, static)
     w = problem.weights
-    f = jnp.sum(w * out["cost"]) / jnp.sum(w) / problem.reference
     rows = []
     for name in ("torque", "velocity"):
         limit = getattr(static, f"{name}_limit")
@@ -101,6 +104,14 @@ def terms(x, problem: Problem, static: Static) -> tuple[Float[Array, ""], Float[
     return f, jax.vmap(lambda v: upper_quantile(v, w, static))(values) + SLACK
 
 
+def _objective(x, problem: Problem, static: Static):
+    """(f(x), every simulated term per sample)."""
+    controller = O.build_controller(static.structure, gains_of(x, problem, static))
+    out = jax.vmap(lambda j: O.evaluate(j, controller, problem.task))(problem.joints)
+    w = problem.weights
+    return jnp.sum(w * out["cost"]) / jnp.sum(w) / problem.reference, out
+
+
 def upper_quantile(values: Float[Array, " rows"], weights, static: Static) -> Float[Array, ""]:
     """The value at least `fraction` of the real rows lie at or below (padding rows, weight
     0, never count); the largest without samples."""
@@ -114,6 +125,30 @@ def objective_scale(x0, problem: Problem, static: Static) -> Float[Array, ""]:
     scale, and the residual is relative); 1 when it is 0 or not finite."""
     f, _ = terms(x0, problem._replace(reference=jnp.ones(())), static)
     return jnp.where(jnp.isfinite(f) & (f > 0), f, 1.0)
+
+
+# Coordinates are stretched by sqrt(curvature) within these factors: beyond them the start's
+# curvature says more about where the start is (a plateau, a kink) than about the problem.
+STRETCH = (0.1, 1e3)
+
+
+@functools.partial(jax.jit, static_argnames="static")
+def curvature(x, problem: Problem, static: Static) -> Float[Array, " n"]:
+    """The diagonal of the Hessian of f at x (forward over reverse, one column per gain)."""
+
+    def f(y):  # the objective alone (the root tests of g have no forward derivative)
+        return _objective(y, problem, static)[0]
+
+    grad = jax.grad(f)
+    eye = jnp.eye(x.shape[0])
+    return jax.vmap(lambda e: jnp.vdot(e, jax.jvp(grad, (x,), (e,))[1]))(eye)
+
+
+def stretch(h) -> np.ndarray:
+    """sqrt(h) per coordinate, kept within `STRETCH`; 1 where h is not a positive number."""
+    h = np.asarray(h, dtype=float)
+    usable = np.isfinite(h) & (h > 0)
+    return np.where(usable, np.clip(np.sqrt(np.where(usable, h, 1.0)), *STRETCH), 1.0)
 
 
 def sample_count(joints) -> int:

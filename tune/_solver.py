@@ -152,6 +152,13 @@ def feasible_start(x0, problem: Problem, static: Static):
     return jax.lax.cond(usable, search, lambda _: x0, None)
 
 
+@functools.partial(jax.jit, static_argnames="static")
+def first_point(x0, problem: Problem, static: Static):
+    """Where the iterates begin: x0 projected onto X, then `feasible_start`."""
+    x0 = project_halfspace_box(x0, problem.a, problem.c, *problem.bounds)
+    return feasible_start(x0, problem, static)
+
+
 @functools.partial(jax.jit, static_argnames=("static", "tol", "m"))
 def _start(x0, problem: Problem, static: Static, tol: float, m: int) -> Carry:
     x0 = project_halfspace_box(x0, problem.a, problem.c, *problem.bounds)

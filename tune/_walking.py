@@ -3,7 +3,9 @@ track the reference gait inside each state's passive (and so coupled-stable) set
 
 Parameters: K_p and K_d of knee and ankle in early stance, mid-stance, push-off and swing
 (touchdown blends back to early stance's), and the early and mid-stance equilibrium angles
-theta_d: 20 numbers, from the Table IV/V gains at the walking speed. Objective: the RMS knee
+theta_d: 20 numbers, from `diffsim.leg.walking_gains` at the walking speed (Table IV/V, adapted
+to this leg above 1.3 m/s: the timings, gains and equilibria `diffsim simulate --trial
+walking` walks; the timings stay as they are). Objective: the RMS knee
 and ankle angle error [rad] (both joints pooled, as `diffsim.leg.walking_loss`) against the
 reference stride, over `strides` strides after `settle` strides.
 
@@ -67,7 +69,8 @@ MAX_REJECTED = 6  # consecutive refused steps that end the solve
 class WalkingTuned:
     """What `tune_walking` found and how it checked it.
 
-    gains, start, table: `WalkingGains` tuned, the projected start, Table IV/V;
+    gains, start, table: `WalkingGains` tuned, the projected start, the gains it started from
+    (`diffsim.leg.walking_gains`: Table IV/V, adapted above 1.3 m/s; `adaptation` says how);
     performance, start_performance, table_performance: RMS errors (`walking_errors`);
     constraints: name -> {margin, unit, ok, ...}, per state and joint, for the tuned gains;
     table_constraints: the same for the table gains; optimiser: method, iterations, timing,
@@ -85,6 +88,7 @@ class WalkingTuned:
     constraints: dict[str, Any]
     table_constraints: dict[str, Any]
     optimiser: dict[str, Any]
+    adaptation: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,6 +162,14 @@ def _space(joints: leg.LegJoints, table, sample_period: float, margin: float) ->
     lower = np.concatenate([np.zeros(16), -np.ones(4)])
     upper = np.ones(20)
     return _Space(kp_max, kd_max, a, c, lower, upper, table)
+
+
+def walking_start(speed: float, subject: str = "able-bodied") -> leg.WalkingGains:
+    """The gains tuning starts from (before the passive projection) and keeps the timing of:
+    what `diffsim simulate --trial walking` walks at `speed`, `diffsim.leg.walking_gains`.
+    At 1.6 m/s Table V's own timing lands the heel late (`diffsim.leg._leg_gains`), and no
+    parameter the tuner moves changes timing."""
+    return leg.walking_gains(speed, subject)
 
 
 def leg_joints(model, path=None) -> leg.LegJoints:
@@ -262,7 +274,8 @@ def tune_walking(
         human_stiffness: K_h [N m/rad]; human_damping: B_h [N m s/rad].
         maxiter: projected-gradient iterations (each 2 x 20 + up to `maxls` + 1 walks).
         step: central-difference half-width, as a fraction of each parameter's box.
-        start: gains to start from (default Table IV/V at `speed`), projected first.
+        start: gains to start from (default `diffsim.leg.walking_gains(speed, subject)`: Table
+            IV/V, adapted to this leg above 1.3 m/s), projected first.
         progress: called with (iteration, objective [rad]) after each iteration.
 
     Raises:
@@ -270,7 +283,7 @@ def tune_walking(
     """
     wall = time.perf_counter()
     reference = leg.load_reference_gait() if reference is None else reference
-    table = leg.table_gains(speed, subject)
+    table = walking_start(speed, subject)
     if margin is None:
         margin = default_margin(min(float(j.total_damping) for j in (joints.knee, joints.ankle)))
     space = _space(joints, table, sample_period, margin)
@@ -382,6 +395,7 @@ def tune_walking(
             "converged": converged,
             "gradient_mapping_error": float(state.error),
         },
+        adaptation=leg.adaptation(speed, subject),
     )
 
 

@@ -25,6 +25,9 @@ def walking_gains_document(result: WalkingTuned, *, extra: dict | None = None) -
         "sample_rate": 1.0 / result.sample_period,
         "gains": _named(result.gains),
         "baseline": _named(result.table),
+        # The baseline is `diffsim.leg.walking_gains`: Table IV/V plus these changes (none up
+        # to 1.3 m/s), the gains `diffsim simulate --trial walking` walks.
+        "baseline_adaptation": result.adaptation,
         "start": _named(result.start),
         "timing": {
             n: {"value": float(getattr(result.gains, n)), "unit": "rad" if "angle" in n else "s"}

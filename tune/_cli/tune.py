@@ -480,13 +480,14 @@ def _print_walking(result, output) -> None:
     from diffsim._cli._text import printable
 
     print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
+    table = "table IV/V, adapted" if result.adaptation else "table IV/V"
     for label, p in (
-        ("table IV/V", result.table_performance),
+        (table, result.table_performance),
         ("passive start", result.start_performance),
         ("tuned", result.performance),
     ):
         print(
-            f"  {label:14s} rms knee {p['rms_knee_deg']:.3f} deg, ankle {p['rms_ankle_deg']:.3f} deg"
+            f"  {label:19s} rms knee {p['rms_knee_deg']:.3f} deg, ankle {p['rms_ankle_deg']:.3f} deg"
         )
     worst = min(result.constraints.items(), key=lambda item: item[1]["margin"])
     ok = all(c["ok"] for c in result.constraints.values())
