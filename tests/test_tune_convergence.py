@@ -69,3 +69,19 @@ def test_gains_within_a_binding_torque_limit():
     # Better than holding still (RMSE of the reference itself) by a wide margin.
     still = float(np.sqrt(np.mean(np.asarray(reference.reference) ** 2)))
     assert result.performance["rmse"] < 0.6 * still
+
+
+def test_the_torque_an_impedance_target_takes_is_its_steady_state_amplitude():
+    # The warning's estimate against the closed form: under tau = A sin(w t) the target
+    # impedance (I, c*, k*) moves with amplitude A / |k* - I w^2 + j c* w|, and the command
+    # k* q + (c* - b) q' that renders it on the plant has |k* + j (c* - b) w| times that.
+    # Overdamped (poles -12 and -59 /s): the start's transient is gone within the 4 s.
+    from tune._optimise import _impedance_torque
+
+    inertia, b, k, c, amplitude, w = 0.07, 0.4, 50.0, 5.0, 2.0, 2 * np.pi * 1.5
+    t = np.arange(4000) / RATE
+    inputs = diffsim.trial_inputs(1 / RATE, external=amplitude * np.sin(w * t))
+    task = tune.Task(inputs, "impedance", k, c, torque_limit=3.0)
+    steady = amplitude * np.hypot(k, (c - b) * w) / np.hypot(k - inertia * w * w, c * w)
+    need = _impedance_torque(diffsim.Joint(inertia=inertia, damping=b), task)
+    assert need == pytest.approx(steady, rel=1e-2)

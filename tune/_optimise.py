@@ -270,6 +270,15 @@ def tune(
             f"viscous damping alone (I |q''_ref + (b/I) q'_ref|), above the torque limit "
             f"{task.torque_limit:g}: no gains within the limit track it closely"
         )
+    need = _impedance_torque(joint, task)
+    if need is not None and need > task.torque_limit:
+        warnings.append(
+            f"rendering k* {task.target_stiffness:.4g} and c* {task.target_damping:.4g} against "
+            f"this chirp takes a peak command of about {need:.3g} N m (|k* q + (c* - b) q'| "
+            f"along the target impedance's own motion), above the torque limit "
+            f"{task.torque_limit:g}: no gains within the limit render it (a smaller "
+            "amplitude, or a larger limit)"
+        )
     if _feasible(base) and _objective(base) < _objective(report):
         warnings.append(
             "the baseline meets every constraint and has the lower objective: kept as the "
@@ -334,6 +343,21 @@ def _tracking_torque(joint, task: O.Task) -> float | None:
     v = np.gradient(q, period)
     a = np.gradient(v, period)
     return float(np.max(np.abs(float(joint.total_inertia) * a + float(joint.total_damping) * v)))
+
+
+def _impedance_torque(joint, task: O.Task) -> float | None:
+    """max |k* q + (c* - b) q'| [N m] along the motion the target impedance itself makes under
+    an impedance task's external torque (a joint of the plant's inertia, damping c* and a
+    spring k*, simulated with the task's step): the command that renders the target on the
+    linear part of the plant, before friction and gravity; None for other tasks."""
+    if task.kind != "impedance":
+        return None
+    target = diffsim.Joint(inertia=float(joint.total_inertia), damping=task.target_damping)
+    spring = diffsim.controllers.PD(task.target_stiffness, 0.0)
+    motion = diffsim.simulate(target, spring, task.inputs, substeps=task.substeps)
+    b = float(joint.total_damping)
+    command = task.target_stiffness * motion.position + (task.target_damping - b) * motion.velocity
+    return float(jnp.max(jnp.abs(command)))
 
 
 def _rank(report) -> tuple[int, float]:
