@@ -2,7 +2,8 @@
 or a result that says which constraint could not be met and by how much.
 
 The optimiser (`tune._solver`: an augmented Lagrangian around jaxopt's `ProjectedGradient`)
-works on gains divided by their upper bounds, keeps every iterate in the passivity polyhedron
+works on gains divided by their upper bounds and stretched by the objective's curvature at the
+start (`tune._problem`), keeps every iterate in the passivity polyhedron
 
     K_p (T/2 + T_d) + K_d <= b - delta,   lower <= gains <= upper
 
