@@ -2,7 +2,8 @@
 or a result that says which constraint could not be met and by how much.
 
 The optimiser (`tune._solver`: an augmented Lagrangian around jaxopt's `ProjectedGradient`)
-works on gains divided by their upper bounds, keeps every iterate in the passivity polyhedron
+works on gains divided by their upper bounds and stretched by the objective's curvature at the
+start (`tune._problem`), keeps every iterate in the passivity polyhedron
 
     K_p (T/2 + T_d) + K_d <= b - delta,   lower <= gains <= upper
 
@@ -36,8 +37,8 @@ from diffsim._batch import batch_mesh
 from . import _objectives as O
 from ._loop import SampledLoop
 from ._options import Constraints, Solver, default_margin
-from ._problem import Problem, Static, constraint_names, objective_scale
-from ._solver import Progress, solve
+from ._problem import Problem, Static, constraint_names, curvature, objective_scale, stretch
+from ._solver import Progress, first_point, solve
 from ._verify import spread, traces, verify
 
 DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
@@ -181,15 +182,11 @@ def tune(
     box.update(dict(constraints.bounds))
     lower = np.array([box[n][0] for n in gain_names])
     upper = np.array([box[n][1] for n in gain_names])
-    scale = np.where(upper > 0, upper, 1.0)
     lag = SampledLoop.from_joint(joint, period).lag
-    a = np.zeros(len(gain_names))
-    a[gain_names.index("kp")] = lag * scale[gain_names.index("kp")]
-    a[gain_names.index("kd")] = scale[gain_names.index("kd")]
     # A hair inside, so rounding never leaves the tuned point on the wrong side.
     c = (damping - margin) * (1 - 1e-9)
     start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
-    x_start = jnp.asarray(np.array([start[n] for n in gain_names]) / scale)
+    gains_start = np.array([start[n] for n in gain_names])
     mesh = batch_mesh() if mesh is None else mesh
     rows, weights = spread(joints, samples is not None, mesh)
     static = Static(
@@ -200,17 +197,33 @@ def tune(
         float(task.torque_limit),
         float(task.velocity_limit),
     )
-    problem = Problem(
-        rows,
-        weights,
-        task,
-        jnp.asarray(scale),
-        jnp.asarray(a),
-        jnp.asarray(c),
-        (jnp.asarray(lower / scale), jnp.asarray(upper / scale)),
-        jnp.ones(()),
-    )
-    problem = problem._replace(reference=objective_scale(x_start, problem, static))
+
+    def scaled(scale, reference=None):
+        """The problem in coordinates x = gains / scale, and the baseline there."""
+        a = np.zeros(len(gain_names))
+        a[gain_names.index("kp")] = lag * scale[gain_names.index("kp")]
+        a[gain_names.index("kd")] = scale[gain_names.index("kd")]
+        bounds = (jnp.asarray(lower / scale), jnp.asarray(upper / scale))
+        problem = Problem(
+            rows,
+            weights,
+            task,
+            jnp.asarray(scale),
+            jnp.asarray(a),
+            jnp.asarray(c),
+            bounds,
+            jnp.ones(()) if reference is None else reference,
+        )
+        return problem, jnp.asarray(gains_start / scale)
+
+    # Box units first; then each coordinate stretched by sqrt of f's curvature where the
+    # iterates begin (`tune._problem.curvature`), so the first-order steps move every gain.
+    problem, x_start = scaled(np.where(upper > 0, upper, 1.0))
+    reference = objective_scale(x_start, problem, static)
+    problem = problem._replace(reference=reference)
+    h = curvature(first_point(x_start, problem, static), problem, static)
+    problem, x_start = scaled(np.asarray(problem.scale) / stretch(h), reference)
+    scale = np.asarray(problem.scale)
     outcome = solve(x_start, problem, static, solver, constraint_names(static), progress)
 
     def gains_of(x):
@@ -258,6 +271,15 @@ def tune(
             f"viscous damping alone (I |q''_ref + (b/I) q'_ref|), above the torque limit "
             f"{task.torque_limit:g}: no gains within the limit track it closely"
         )
+    need = _impedance_torque(joint, task)
+    if need is not None and need > task.torque_limit:
+        warnings.append(
+            f"rendering k* {task.target_stiffness:.4g} and c* {task.target_damping:.4g} against "
+            f"this chirp takes a peak command of about {need:.3g} N m (|k* q + (c* - b) q'| "
+            f"along the target impedance's own motion), above the torque limit "
+            f"{task.torque_limit:g}: no gains within the limit render it (a smaller "
+            "amplitude, or a larger limit)"
+        )
     if _feasible(base) and _objective(base) < _objective(report):
         warnings.append(
             "the baseline meets every constraint and has the lower objective: kept as the "
@@ -285,8 +307,10 @@ def tune(
             "iterations": outcome.iterations,
             "maxiter": solver.maxiter,
             "residual": outcome.residual,
-            "residual_definition": "||x - P(x - grad L(x))||, x = gains / upper bounds, "
-            "L = objective / the start's objective + augmented-Lagrangian terms",
+            "residual_definition": "||x - P(x - grad L(x))||, x = gains / scale (the upper "
+            "bounds over sqrt of the objective's curvature at the start: the coordinates "
+            "scales), L = objective / the start's objective + augmented-Lagrangian terms",
+            "scales": {n: float(v) for n, v in zip(gain_names, scale, strict=True)},
             "complementarity": outcome.complementarity,
             "complementarity_definition": "max_i |max(g_i, -lambda_i / mu)| (0 at a KKT point)",
             "start": gains_of(outcome.start),
@@ -320,6 +344,21 @@ def _tracking_torque(joint, task: O.Task) -> float | None:
     v = np.gradient(q, period)
     a = np.gradient(v, period)
     return float(np.max(np.abs(float(joint.total_inertia) * a + float(joint.total_damping) * v)))
+
+
+def _impedance_torque(joint, task: O.Task) -> float | None:
+    """max |k* q + (c* - b) q'| [N m] along the motion the target impedance itself makes under
+    an impedance task's external torque (a joint of the plant's inertia, damping c* and a
+    spring k*, simulated with the task's step): the command that renders the target on the
+    linear part of the plant, before friction and gravity; None for other tasks."""
+    if task.kind != "impedance":
+        return None
+    target = diffsim.Joint(inertia=float(joint.total_inertia), damping=task.target_damping)
+    spring = diffsim.controllers.PD(task.target_stiffness, 0.0)
+    motion = diffsim.simulate(target, spring, task.inputs, substeps=task.substeps)
+    b = float(joint.total_damping)
+    command = task.target_stiffness * motion.position + (task.target_damping - b) * motion.velocity
+    return float(jnp.max(jnp.abs(command)))
 
 
 def _rank(report) -> tuple[int, float]:
