@@ -355,7 +355,7 @@ def _fit_model(model, data, setup: _Setup, nested=None) -> ModelFit:
     if nested is not None and nested.problem is not None:
         fit = _from_nested(solve, fit, param, start, nested, restarts)
     washboard = [n for n in _multistart.WASHBOARD if n in param.free]
-    if washboard and options.restarts:
+    if washboard and options.restarts and not _searched(nested, washboard, restarts):
         fit, log = _multistart.descend(solve, fit, param, washboard)
         restarts += log
     check_finite(fit, param, data, "at the optimum")
@@ -398,12 +398,27 @@ def _substeps(fit: ModelFit, setup: _Setup, data) -> ModelFit:
     )
 
 
+def _searched(nested: ModelFit | None, washboard: list[str], log: list) -> bool:
+    """Whether the fit kept starts at a nested optimum whose own fit already restarted along
+    every washboard coordinate (LuGre from Stribeck's): a second descent along them repeats
+    that search from the same place (four restarts to the iteration limit, most of `auto`'s
+    time on a chirp) and cannot end above the nested cost either way."""
+    if nested is None or nested.problem is None:
+        return False
+    free = nested.problem.param.free
+    kept = any(
+        r.get("accepted") and r.get("start") == nested.friction for r in log if isinstance(r, dict)
+    )
+    return kept and all(n in free for n in washboard)
+
+
 def _from_nested(solve, fit, param, start, nested: ModelFit, log: list):
     """The better of `fit` and a fit from the optimum of the nested model; where both end
     above that optimum's cost, one from exactly the nested model (monotone: no higher)."""
     inner = nested.problem
     nuisance = inner.x[len(inner.param.free) :]
-    for dip in (DIP, 1.0):
+    # The dip sets static only where the nested model has none (Coulomb inside Stribeck).
+    for dip in (DIP, 1.0) if "static" not in nested.values else (1.0,):
         other = solve(nested_start(param, start, nested.values, nuisance, dip))
         better = bool(other.cost < fit.cost)
         log.append({"start": nested.friction, "dip": dip, "cost": float(other.cost),

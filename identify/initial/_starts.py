@@ -17,7 +17,10 @@ from ._equation_error import default_cutoff, equation_error, speed_noise
 # A model that contains another starts from that one's optimum too (Stribeck is Coulomb at
 # static = coulomb, Coulomb is viscous at coulomb = 0), when that one was fitted first
 # (friction="auto" fits them in this order): it then ends no worse than the simpler model.
-NESTS = {"coulomb": "viscous", "stribeck": "coulomb"}
+# LuGre's steady state is the Stribeck curve: from Stribeck's optimum it starts on the right
+# curve (its bristles make it no exact nest, so it may still end above Stribeck's cost), where
+# from its own start it ran four restarts to the iteration limit on a chirp.
+NESTS = {"coulomb": "viscous", "stribeck": "coulomb", "lugre": "stribeck"}
 DIP = 1.1  # static / coulomb of the nested start (at 1 stribeck_velocity would be inert)
 
 
@@ -110,6 +113,6 @@ def nested_start(
     values.update({n: v for n, v in nested_values.items() if n in values})
     if "coulomb" in param.free and "coulomb" not in nested_values:
         values["coulomb"] = 0.0  # softplus: the floor, a tiny positive value
-    if "static" in param.free and "coulomb" in values:
+    if "static" in param.free and "static" not in nested_values and "coulomb" in values:
         values["static"] = dip * values["coulomb"]
     return np.concatenate([param.internal(values), nuisance])
