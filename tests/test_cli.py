@@ -83,3 +83,19 @@ def test_identify_does_not_import_tune():
         if name.split(".")[0] == "tune"
     ]
     assert found == []
+
+
+def test_a_bug_of_ours_is_one_line_exit_1_and_a_pointer_to_report_it(tmp_path, monkeypatch, capsys):
+    # What no validation layer caught (issue 20: the top-level handler): never a traceback.
+    import diffsim._cli.inspect as inspect_command
+
+    def broken(args):
+        raise RuntimeError("an invariant of ours failed")
+
+    monkeypatch.setattr(inspect_command, "run", broken)
+    monkeypatch.delenv("DIFFSIM_TRACEBACK", raising=False)
+    assert main(["inspect", str(tmp_path / "x.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("diffsim inspect: internal error: RuntimeError: an invariant of ours")
+    assert "This is a bug in diffsim" in err and "please report it" in err
