@@ -21,21 +21,18 @@ import dataclasses
 import json
 import math
 import os
-import struct
-import zlib
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 from mcap.records import Channel as McapChannel
-from mcap.records import Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from ._errors import InputError, found
 from ._files import atomic_open, parse_json
-from ._mcap_chunks import INFLATE_RATIO, RECORD_LIMIT, chunk_records, inflate_limit
+from ._mcap_framing import check_file, records, why
 from ._mcap_samples import Running, Samples, properties
 from ._recording import JOINTS, KINDS, Channel, Recording, Trial, check_spacing
 
@@ -44,8 +41,6 @@ VERSION = 1
 PROFILE = "diffsim"
 _TRIAL_PREFIX = "diffsim.trial."
 _TOPIC_PREFIX = "/trials/"
-_MAGIC = b"\x89MCAP0\r\n"
-_MAGIC_AND_CRC = 8 + 4  # the file ends with the footer's summary CRC, then the 8-byte magic
 _CHUNK_SIZE = 4 * 1024 * 1024  # a few chunks per long trial: fewer CRC/compression calls
 _ROWS = 65536  # samples written per block: memory does not grow with the trial
 
@@ -268,105 +263,11 @@ def _read(path: Path, rows: type[Samples], build) -> tuple[list, dict]:
         raise InputError(f"cannot read: {e.strerror}", path=path) from None
     with f:
         size = os.fstat(f.fileno()).st_size
-        head = f.read(len(_MAGIC))
-        f.seek(max(0, size - len(_MAGIC)))
-        if size < 2 * len(_MAGIC) + 29 or head != _MAGIC or f.read() != _MAGIC:
-            raise InputError(
-                "not a readable MCAP file (corrupt or truncated?): it does not begin and end "
-                "with the MCAP magic bytes",
-                path=path,
-            )
-        footer = _footer(f, size, path)
-        _check_framing(f, size, path)
-        _check_summary_crc(f, size, footer, path)
-        f.seek(0)
-        return _recording(_records(f, size, path), path, rows, build)
+        check_file(f, size, path)
+        return _recording(records(f, size, path), path, rows, build)
 
 
 MAX_MESSAGES = 10**8  # samples of all trials together, as `diffsim simulate` makes at most
-
-
-def _records(f: BinaryIO, size: int, path: Path) -> Iterator:
-    """Every record of the file, chunks opened (their inflated size bounded first, and by the
-    bytes actually inflated), with each CRC checked; a generator, so that a record is dropped
-    once the reader has used it."""
-    limit, inflated = inflate_limit(size), 0
-    footers, data_end = 0, False
-    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_LIMIT)
-    try:
-        for record in reader.records:
-            if isinstance(record, Chunk):
-                inflated += record.uncompressed_size
-                if inflated > limit:
-                    raise InputError(
-                        f"its chunks inflate to more than {limit / 2**20:.0f} MiB, over "
-                        f"{INFLATE_RATIO} x the file's {size} bytes: a compression bomb?",
-                        path=path,
-                    )
-                yield from chunk_records(record)
-                continue
-            footers += isinstance(record, Footer)
-            data_end |= isinstance(record, DataEnd)
-            yield record
-    except InputError:
-        raise
-    # The mcap library signals corrupt bytes with many types (McapError, its CRC ValueError,
-    # struct.error, the decompressors' errors, EOFError, ...); all mean the same to the user.
-    except Exception as e:  # noqa: BLE001
-        raise InputError(
-            f"not a readable MCAP file (corrupt or truncated?): {_why(e)}", path=path
-        ) from None
-    if footers != 1:
-        raise InputError("not a complete MCAP file (no footer: truncated?)", path=path)
-    # The reader checks the data-section CRC only when it meets the DataEnd record; a flipped
-    # opcode would make it skip that record, and the check, silently. (A CRC of 0 means "not
-    # computed", which other writers may do; diffsim's own files always carry one.)
-    if not data_end:
-        raise InputError("corrupt MCAP file: no DataEnd record", path=path)
-
-
-def _check_framing(f: BinaryIO, size: int, path: Path) -> None:
-    # The reader trusts a record's fields over its length prefix, and the DataEnd record's own
-    # prefix lies outside every CRC; walking the top-level lengths catches a flip there too.
-    position, end = len(_MAGIC), size - len(_MAGIC)
-    while position + 9 <= end:  # opcode (1 byte) and length (8)
-        f.seek(position + 1)
-        (length,) = struct.unpack("<Q", f.read(8))
-        position += 1 + 8 + length
-    if position != end:
-        raise InputError("corrupt MCAP file: record lengths do not add up", path=path)
-
-
-def _why(error: Exception) -> str:
-    return str(error) or type(error).__name__
-
-
-def _footer(f: BinaryIO, size: int, path: Path) -> Footer:
-    """The footer record, which ends every complete MCAP file just before its magic: opcode
-    0x02, length 20, summary start, summary offset start (u64 each) and summary CRC (u32)."""
-    at = size - len(_MAGIC) - 29
-    f.seek(max(0, at))
-    data = f.read(29)
-    if at < len(_MAGIC) or data[0] != 0x02 or struct.unpack_from("<Q", data, 1)[0] != 20:
-        raise InputError("not a readable MCAP file (corrupt or truncated?): no footer", path=path)
-    start, offset_start, crc = struct.unpack_from("<QQI", data, 9)
-    return Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc)
-
-
-def _check_summary_crc(f: BinaryIO, size: int, footer: Footer, path: Path) -> None:
-    # The stream reader checks the data section; the summary (indexes, statistics) has its own
-    # CRC in the footer, which it leaves alone. A flipped bit there is still a corrupt file.
-    if footer.summary_crc == 0 or footer.summary_start == 0:
-        return
-    end = size - _MAGIC_AND_CRC
-    if not 0 < footer.summary_start <= end:
-        raise InputError("corrupt MCAP footer (summary offset out of range)", path=path)
-    f.seek(footer.summary_start)
-    crc, left = 0, end - footer.summary_start
-    while left > 0 and (piece := f.read(min(left, 1 << 20))):
-        crc, left = zlib.crc32(piece, crc), left - len(piece)
-    if crc != footer.summary_crc:
-        raise InputError("corrupt MCAP file: summary CRC mismatch", path=path)
 
 
 def _recording(records: Iterable, path: Path, rows: type[Samples], build) -> tuple[list, dict]:
@@ -412,7 +313,7 @@ def _trials(records: Iterable, path: Path, rows, build, messages: dict) -> tuple
         names = parse_json(head["trials"])
         recording_meta = parse_json(head["metadata"])
     except (KeyError, ValueError) as e:
-        raise InputError(f"malformed {FORMAT!r} metadata: {_why(e)}", path=path) from None
+        raise InputError(f"malformed {FORMAT!r} metadata: {why(e)}", path=path) from None
     if version > VERSION:
         raise InputError(f"format version {version}; this diffsim reads up to {VERSION}", path=path)
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
@@ -458,7 +359,7 @@ def _trial(document, by_topic, schemas, messages, path: Path, build):
         trial_meta = parse_json(document["metadata"])
         topic, kind, joint = document["topic"], document["kind"], document["joint"]
     except (KeyError, ValueError) as e:
-        raise InputError(f"{where}: malformed metadata: {_why(e)}", path=path) from None
+        raise InputError(f"{where}: malformed metadata: {why(e)}", path=path) from None
     for field, value, ok in (
         ("channels", roles, isinstance(roles, list) and all(isinstance(r, str) for r in roles)),
         (
