@@ -60,3 +60,21 @@ def readme_knee_model() -> dict:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.knee_model()
+
+
+def simulated_chirp_trial(joint, inputs, *, seed: int = 0):
+    """A "chirp" trial of `joint` played `inputs` (10 substeps), read by a 16384-count encoder
+    with 1e-4 rad noise: position and torque channels."""
+    import numpy as np
+
+    import diffsim as ds
+
+    trajectory = ds.simulate(
+        joint, ds.controllers.Playback(), inputs, substeps=10,
+        sensor=ds.Sensor.encoder(16384, noise_std=1e-4), key=jax.random.PRNGKey(seed),
+    )  # fmt: skip
+    channels = {
+        "position": ds.Channel(np.asarray(trajectory.measured_position), "rad"),
+        "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
+    }
+    return ds.Trial("chirp", "chirp", "rotary", np.asarray(inputs.time), channels)

@@ -13,6 +13,7 @@ from identify import FitOptions, identify, trial_data
 from identify import _identify as I
 from identify._parameters import embed, parameterise
 from identify.lsq import _output_error as O
+from tests.conftest import simulated_chirp_trial
 
 TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3, "static": 0.45, "stribeck_velocity": 0.05}
 
@@ -23,16 +24,7 @@ def _chirp_inputs(duration=1.0):
 
 @pytest.fixture(scope="module")
 def chirp():
-    inputs = _chirp_inputs()
-    trajectory = ds.simulate(
-        ds.Joint(**TRUTH, friction="stribeck"), ds.controllers.Playback(), inputs, substeps=10,
-        sensor=ds.Sensor.encoder(16384, noise_std=1e-4), key=jax.random.PRNGKey(0),
-    )  # fmt: skip
-    channels = {
-        "position": ds.Channel(np.asarray(trajectory.measured_position), "rad"),
-        "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
-    }
-    return ds.Trial("chirp", "chirp", "rotary", np.asarray(inputs.time), channels)
+    return simulated_chirp_trial(ds.Joint(**TRUTH, friction="stribeck"), _chirp_inputs())
 
 
 def test_a_stribeck_law_with_the_dip_held_simulates_as_coulomb_and_viscous_to_the_bit():

@@ -1,7 +1,6 @@
 """Where fits start: a user's guesses (`start=`), a batched multi-start that equals its loop,
 and nested friction models that never end above the simpler one."""
 
-import jax
 import numpy as np
 import pytest
 
@@ -12,23 +11,17 @@ from identify._parameters import parameterise
 from identify.initial._starts import NESTS, start_values
 from identify.lsq import _multistart as M
 from identify.lsq import _output_error as O
+from tests.conftest import simulated_chirp_trial
 
 TRUTH = {"inertia": 0.07, "damping": 0.4, "coulomb": 0.3}
 
 
 @pytest.fixture(scope="module")
 def chirp():
-    joint = ds.Joint(**TRUTH, friction="coulomb")
-    inputs = ds.torque_chirp(duration=2.0, rate=500.0, f1=8.0, amplitude=1.0)
-    trajectory = ds.simulate(
-        joint, ds.controllers.Playback(), inputs, substeps=10,
-        sensor=ds.Sensor.encoder(16384, noise_std=1e-4), key=jax.random.PRNGKey(0),
-    )  # fmt: skip
-    channels = {
-        "position": ds.Channel(np.asarray(trajectory.measured_position), "rad"),
-        "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
-    }
-    return ds.Trial("chirp", "chirp", "rotary", np.asarray(inputs.time), channels)
+    return simulated_chirp_trial(
+        ds.Joint(**TRUTH, friction="coulomb"),
+        ds.torque_chirp(duration=2.0, rate=500.0, f1=8.0, amplitude=1.0),
+    )
 
 
 def _problem(chirp, model="coulomb"):
