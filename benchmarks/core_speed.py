@@ -6,7 +6,8 @@ by a PD controller (kp 20 N m/rad, kd 0.5 N m s/rad), for batches of parameter s
 stribeck_velocity 0.05 rad/s. The same controller rate, substeps and step size in all three:
 
 - diffsim: `jax.jit(jax.vmap(lambda j: diffsim.simulate(j, controller, inputs, substeps=S)))`
-  over a Joint whose varied leaves have shape [batch]; returns the whole Trajectory.
+  over a Joint whose varied leaves have shape [batch]; returns the whole Trajectory. The
+  Joint has `terms=()`: no gravity, cogging or stops, as in the numpy loop and the MJX model.
 - diffsim-cost: the same through `diffsim.simulate_cost` with the tracking cost
   sum (position - reference)^2: nothing stored per tick (the large-batch and tuning form).
 - numpy (`_numpy_reference`): at batch 1 a plain Python loop on floats; above, the same loop on
@@ -159,7 +160,9 @@ def run_diffsim(batch, substeps, torque, args, *, cost=False) -> tuple[int, floa
     ticks = horizon(len(torque), cap)
     inputs = diffsim.trial_inputs(1 / RATE, torque=jnp.asarray(torque[:ticks], args.dtype))
     params = {k: jnp.asarray(v, args.dtype) for k, v in parameter_sets(batch).items()}
-    joints = diffsim.replace(diffsim.Joint(friction="stribeck"), **params)
+    # The numpy loop's model: a horizontal joint without cogging or stops, so neither engine
+    # pays for the two sines and the stop test a substep that the model does not have.
+    joints = diffsim.replace(diffsim.Joint(friction="stribeck", terms=()), **params)
     joints = jax.tree.map(lambda x: x.astype(args.dtype), joints)
     # Only the varied leaves carry the batch axis; the rest stay scalars shared by all.
     axes = jax.tree.map(lambda x: 0 if jnp.ndim(x) else None, joints)
