@@ -1,6 +1,11 @@
 """GPU campaign: batched Stribeck-joint simulation under PD, joint-steps per second.
 
     python benchmarks/gpu.py [--batches 1000,10000,100000,1000000] [--duration 20]
+        [--variant located,previous,plain]
+
+`--variant` names the substeps to time, each in turn in one process (`gpu_variants.py`):
+`located` the library's, `previous` its formulation of 1ecfa0e, `plain` the step without a
+located reversal; the summary line gives each one's cost against `plain` where both ran.
 
 A Stribeck joint (5 parameters drawn per batch member) under a PD controller tracks a 20 s,
 1 kHz position chirp in float32; the running squared tracking error is summed inside the scan
@@ -17,14 +22,20 @@ about 40 FLOP per substep (the Stribeck exp, the gravity sin, the proximal frict
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import diffsim as ds
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import gpu_variants  # noqa: E402
 
 FLOP_PER_SUBSTEP = 40
 BYTES_PER_TICK = 48 + 20
@@ -101,6 +112,55 @@ def mjx_runner(size, steps):
     return run, data
 
 
+def diffsim_rows(args, ticks, dtype) -> list[dict]:
+    """Time each variant's substep over the batches x substeps x unroll grid, the variants
+    side by side at each point of it (so a drift of the card's clock hits them alike)."""
+    rows = []
+    grid = [
+        (size, substeps, unroll)
+        for size in map(int, args.batches.split(","))
+        for substeps in map(int, args.substeps.split(","))
+        for unroll in map(int, args.unroll.split(","))
+    ]
+    for (size, substeps, unroll), variant in itertools.product(grid, args.variant.split(",")):
+        gpu_variants.use(variant)
+        run, joints = diffsim_runner(size, args.duration, substeps, unroll, dtype)
+        best, compile_s = timed(run, joints)
+        steps = size * ticks * substeps
+        rows.append(
+            dict(
+                engine="diffsim",
+                variant=variant,
+                batch=size,
+                substeps=substeps,
+                unroll=unroll,
+                seconds=best,
+                compile=compile_s,
+                steps_per_s=steps / best,
+                bytes=size * ticks * BYTES_PER_TICK / unroll,
+                flop=steps * FLOP_PER_SUBSTEP,
+            )
+        )
+        print(
+            f"diffsim {variant:>8} batch {size:>8} substeps {substeps:>2} unroll {unroll:>2}: "
+            f"{best:8.3f} s  {steps / best:.3e} joint-steps/s  (compile {compile_s:.1f} s)",
+            flush=True,
+        )
+    return rows
+
+
+def print_costs(rows: list[dict]) -> None:
+    """Each variant's time against `plain` at the same batch, substeps and unroll."""
+    key = lambda r: (r["batch"], r["substeps"], r["unroll"])
+    plain = {key(r): r["seconds"] for r in rows if r["variant"] == "plain"}
+    for r in rows:
+        if r["variant"] != "plain" and key(r) in plain:
+            print(
+                f"cost of {r['variant']} against plain at batch {r['batch']} substeps "
+                f"{r['substeps']} unroll {r['unroll']}: {r['seconds'] / plain[key(r)]:.2f}x"
+            )
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--batches", default="1000,10000,100000,1000000")
@@ -109,6 +169,9 @@ def main():
     p.add_argument("--unroll", default="1,8,32")
     p.add_argument("--mjx-steps", type=int, default=200)
     p.add_argument("--mjx-batches", default="1000,100000")
+    p.add_argument(
+        "--variant", default="located", help="comma list of: " + ", ".join(gpu_variants.VARIANTS)
+    )
     p.add_argument("--json", default=None)
     args = p.parse_args()
     dtype = jnp.float32
@@ -116,32 +179,8 @@ def main():
     print(f"device: {device.device_kind} ({device.platform}), jax {jax.__version__}")
     ticks = int(args.duration * 1000)
     rows = []
-    for size in map(int, args.batches.split(",")):
-        for substeps in map(int, args.substeps.split(",")):
-            for unroll in map(int, args.unroll.split(",")):
-                run, joints = diffsim_runner(size, args.duration, substeps, unroll, dtype)
-                best, compile_s = timed(run, joints)
-                steps = size * ticks * substeps
-                rate = steps / best
-                bytes_floor = size * ticks * BYTES_PER_TICK / unroll
-                rows.append(
-                    dict(
-                        engine="diffsim",
-                        batch=size,
-                        substeps=substeps,
-                        unroll=unroll,
-                        seconds=best,
-                        compile=compile_s,
-                        steps_per_s=rate,
-                        bytes=bytes_floor,
-                        flop=steps * FLOP_PER_SUBSTEP,
-                    )
-                )
-                print(
-                    f"diffsim batch {size:>8} substeps {substeps:>2} unroll {unroll:>2}: "
-                    f"{best:8.3f} s  {rate:.3e} joint-steps/s  (compile {compile_s:.1f} s)",
-                    flush=True,
-                )
+    rows = diffsim_rows(args, ticks, dtype)
+    print_costs(rows)
     for size in (int(b) for b in args.mjx_batches.split(",") if b):  # "" skips MJX
         run, data = mjx_runner(size, args.mjx_steps)
         best, compile_s = timed(run, data)

@@ -72,29 +72,30 @@ def substep(joint: Joint, state: JointState, torque: Scalar, dt: float) -> Joint
         torque - joint.offset + joint.conservative_torque(q) + joint.stop_torque(q, v) - smooth
     )
     inertia, damping = joint.total_inertia, joint.total_damping
-    sliding_torque = explicit - slip * jnp.sign(v)
-    # A reversal needs locating only where friction is set-valued (its sign flips with v).
-    reverses = (
-        (slip > 0)
-        & (v * sliding_torque < 0)
-        & (inertia * jnp.abs(v) < dt * jnp.abs(sliding_torque))
-    )
-    # The reversal at t0 = -J v / S leaves r = dt - t0 = R / S of the step, R = dt S + J v
-    # (R and S share a sign), to start from rest: st(r e, r F0) / (J + r b), which with r > 0
-    # is st(e, F0) R / (J S + R b). Numerators and denominators are chosen first so that every
-    # branch shares one division (on a GPU the step is bound by its arithmetic). A reversal's
-    # dependence on v is through R; a joint at v == 0 keeps the J v term, zero in value, for
-    # the gradient with respect to v.
-    remainder = dt * sliding_torque + inertia * v
-    slip_at_rest = model.slip_at_rest(joint)
-    at_rest = soft_threshold(inertia * v + dt * explicit, dt * slip_at_rest)
+    # Everywhere but where the velocity reverses within the step, the located step is the
+    # plain proximal step st(J v + h e, h F_slip) / (J + h b): sliding one way it is R / (J + h b)
+    # with R = h S + J v, S = e - F_slip sign v (the sign of R is that of v), and from rest
+    # (v == 0) it is the proximal step with F_slip(0). The J v term is kept at v == 0, zero in
+    # value, for the gradient with respect to v.
+    momentum = inertia * v + dt * explicit
+    slip_impulse = dt * slip
+    remainder = momentum - slip_impulse * jnp.sign(v)
+    # R of the opposite sign to v: the velocity crosses zero at t0 = -J v / S within the step
+    # (v S < 0 and J |v| < h |S|), which matters only where friction is set-valued (F_slip > 0).
+    reverses = (slip > 0) & (v * remainder < 0)
+    # The rest r = h - t0 = R / S of the step starts from rest: st(r e, r F0) / (J + r b), which
+    # with r > 0 is st(e, F0) R / (J S + R b), and J S + R b = R (J / h + b) - (J^2 / h) v. The
+    # numerators and denominators are chosen first so that both branches share one division
+    # (on a GPU the step is bound by its arithmetic).
     numerator = jnp.where(
         reverses,
-        soft_threshold(explicit, slip_at_rest) * remainder,
-        jnp.where(v == 0, at_rest, remainder),
+        soft_threshold(explicit, model.slip_at_rest(joint)) * remainder,
+        soft_threshold(momentum, slip_impulse),
     )
     denominator = jnp.where(
-        reverses, inertia * sliding_torque + remainder * damping, inertia + dt * damping
+        reverses,
+        remainder * (inertia / dt + damping) - (inertia * inertia / dt) * v,
+        inertia + dt * damping,
     )
     v_next = numerator / denominator
     return JointState(q + dt * v_next, v_next, bristle)
