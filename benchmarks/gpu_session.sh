@@ -11,7 +11,7 @@ printf 'Metadata-Version: 2.1\nName: diffsim\nVersion: 0.1.0\n' > $d/METADATA
 printf '[diffsim.commands]\nidentify = identify._cli\nreport = tune.report._cli\npassivity = tune._cli.passivity\ntune = tune._cli.tune\n' > $d/entry_points.txt
 export PYTHONPATH=$PWD:/tmp/site
 nvidia-smi -L; nproc; python3 -c 'import jax; print(jax.__version__, jax.devices())'
-PART=${PART:-all}  # kernels | mcmc | tune | all: one device call may not hold them all
+PART=${PART:-all}  # kernels | mcmc | tune | all | issue18: one device call may not hold them all
 T=/tmp/w; mkdir -p $T
 K="--batches 100000,1000000 --substeps 10 --unroll 8 --mjx-batches="
 if [ $PART = all ] || [ $PART = kernels ]; then
@@ -39,4 +39,13 @@ for P in cuda cpu; do
     --posterior $T/m_cuda_16.posterior.npz --maxiter 3 -o $T/g_$P.json --force > $OUT/tune_$P.txt 2>&1
   tail -3 $OUT/tune_$P.txt
 done
+fi
+# Issue 18 (kern4), one call of at most ~9 min: the located reversal's formulations beside the
+# plain step on the same card, their op counts in the GPU's own compiled program, then the
+# log-posterior's evaluations/s per walker batch on the GPU and on the same machine's CPU.
+if [ $PART = issue18 ]; then
+timeout 240 python3 benchmarks/gpu.py $K --variant located,previous,plain --json $OUT/k_variants.json 2>&1 | tee $OUT/k_variants.txt
+timeout 60 python3 benchmarks/gpu_op_count.py 2>&1 | tee $OUT/k_ops.txt
+JAX_PLATFORMS=cuda,cpu timeout 200 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096,65536 --unroll 1,8 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
+JAX_PLATFORMS=cpu timeout 120 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
 fi
