@@ -126,13 +126,9 @@ def simulate(
     Returns:
         The trajectory at the controller ticks.
     """
-    # One stacked array a tick, not four: on the CPU each output of the scan is its own
-    # update-in-place per tick, and four of them cost 3x the whole substep loop at batch 1.
-    emit = lambda tick: jnp.stack(
-        (tick.position, tick.velocity, tick.measured_position, tick.command), axis=-1
-    )
+    emit = lambda tick: (tick.position, tick.velocity, tick.measured_position, tick.command)
     _, outputs = _rollout(joint, controller, inputs, substeps, sensor, key, emit, None, unroll)
-    return Trajectory(inputs.time, *jnp.moveaxis(outputs, -1, 0))
+    return Trajectory(inputs.time, *outputs)
 
 
 def simulate_cost(
