@@ -23,7 +23,7 @@ if [ $PART = all ] || [ $PART = mcmc ]; then
 for W in ${WALKERS:-16 512}; do
   for P in cuda cpu; do
     S=$( [ $W = 16 ] && echo 400 || echo 200 )
-    /usr/bin/time -f "mcmc walkers $W steps $S on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout 150 \
+    /usr/bin/time -f "mcmc walkers $W steps $S on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout ${MCMC_TIMEOUT:-150} \
       python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers $W --steps $S \
       --seed 0 -o $T/m_${P}_$W.json --force --no-compilation-cache > $OUT/mcmc_${P}_$W.txt 2>&1
     tail -1 $OUT/mcmc_${P}_$W.txt; grep -i -E "sampl|step|walker" $OUT/mcmc_${P}_$W.txt | tail -3
@@ -32,9 +32,10 @@ done
 fi
 # Robust tuning over the posterior samples: GPU against the same machine's CPU.
 if [ $PART = all ] || [ $PART = tune ]; then
-[ -f $T/m_cuda_16.json ] || JAX_PLATFORMS=cuda python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers 16 --steps 400 --seed 0 -o $T/m_cuda_16.json --force > /dev/null 2>&1
+# The posterior itself from the CPU (16 walkers lose on the GPU, RESULTS.md): the same file.
+[ -f $T/m_cuda_16.json ] || JAX_PLATFORMS=cpu python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers 16 --steps 400 --seed 0 -o $T/m_cuda_16.json --force > /dev/null 2>&1
 for P in cuda cpu; do
-  /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout 200 \
+  /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout ${TUNE_TIMEOUT:-200} \
     python3 -m diffsim tune $T/m_cuda_16.json --rate 1000 --task track --reference recordings/emps.mcap \
     --posterior $T/m_cuda_16.posterior.npz --maxiter 3 -o $T/g_$P.json --force > $OUT/tune_$P.txt 2>&1
   tail -3 $OUT/tune_$P.txt
