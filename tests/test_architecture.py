@@ -166,7 +166,7 @@ def test_a_real_library_error_reaches_the_user_with_its_flag(tmp_path, capsys):
 # distribution name -> the module its users import (where the two differ).
 IMPORT_NAME = {"mujoco-mjx": "mujoco.mjx", "mcap-ros2-support": "mcap_ros2"}
 # Declared but run, not imported: the linter (configured in [tool.ruff], run by CI and by hand).
-COMMANDS = {"ruff"}
+COMMANDS = {"ruff", "pytest-xdist"}  # run, not imported: a command and a pytest plugin
 
 
 def _distribution(requirement: str) -> str:
