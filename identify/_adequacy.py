@@ -125,7 +125,12 @@ def _problems(t: TrialData, report: dict, substeps: int) -> tuple[list[str], lis
     bias = report.get("substep_bias", {})
     worst = sorted(bias, key=bias.get, reverse=True)
     if worst and not bias[worst[0]] <= SUBSTEP_BIAS:
-        named = ", ".join(f"{n} by {bias[n]:.2g} std" for n in worst[:3] if bias[n] > SUBSTEP_BIAS)
+        relative = report.get("substep_bias_relative", {})
+        named = ", ".join(
+            f"{n} by {bias[n]:.2g} std" + (f" ({100 * relative[n]:.2g} % of its value)"
+                                           if n in relative else "")
+            for n in worst[:3] if bias[n] > SUBSTEP_BIAS
+        )  # fmt: skip
         bad.append(
             f"trial {name}: the simulation step is too coarse: doubling the substeps moves the "
             f"simulated position by {report['substep_sensitivity']:.3g} noise std (RMS), and "

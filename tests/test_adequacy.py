@@ -68,8 +68,12 @@ def test_the_step_bias_estimate_predicts_the_refit_at_twice_the_substeps(swings)
     bias = coarse.chosen.trials[0]["substep_bias"]  # 2 |one Gauss-Newton step| / std
     scatter = coarse.chosen.uncertainty["std_before_step_bias"]  # the std it is in
     step_bias = coarse.chosen.uncertainty["step_bias"]  # one trial: the same, signed
+    relative = coarse.chosen.trials[0]["substep_bias_relative"]  # the bias / |value|
     for name in ("damping", "coulomb", "gravity"):
         predicted = bias[name] * scatter[name] / 2
+        assert relative[name] == pytest.approx(
+            2 * predicted / abs(coarse.values[name]), rel=1e-9
+        ), name
         assert abs(step_bias[name]) == pytest.approx(2 * predicted, rel=1e-9), name
         # The reported std holds the bias: 1.96 std = hypot(1.96 scatter, bias).
         assert 1.96 * coarse.std[name] >= abs(step_bias[name]), name
@@ -81,5 +85,6 @@ def test_the_step_bias_estimate_predicts_the_refit_at_twice_the_substeps(swings)
         else:
             assert predicted < 3 * scatter[name], name
     assert max(bias.values()) > 1  # one substep at 500 Hz is too coarse for this pendulum
-    assert any("the simulation step is too coarse" in w for w in coarse.warnings)
+    coarse_warning = [w for w in coarse.warnings if "the simulation step is too coarse" in w]
+    assert len(coarse_warning) == 1 and "% of its value)" in coarse_warning[0], coarse.warnings
     assert "step too coarse" in coarse.status

@@ -178,7 +178,8 @@ def substep_check(
 ) -> tuple[list[dict], dict[str, float]]:
     """`reports` with each trial's `substep_sensitivity` (the RMS change of its simulated
     position, in noise std, at twice the substeps) and, given the parameters' `std`, its
-    `substep_bias` (name -> the bias the step puts on it, in std; `substep_shift`); and the
+    `substep_bias` (name -> the bias the step puts on it, in std; `substep_shift`) and
+    `substep_bias_relative` (the same as a share of the parameter's value); and the
     step's bias on each free parameter from all trials together (name -> the estimate minus its
     limit at a vanishing step, physical units: -2 x the move of a refit at twice the substeps,
     Richardson's estimate for a first-order step; empty without `std`). One simulation at twice the substeps, for the chosen
@@ -189,6 +190,7 @@ def substep_check(
     )
     shared, parts = split(fit.x, param, layout)
     slope = param.jacobian(shared) if len(param.free) else np.zeros(0)
+    values = param.values(shared)
     out, total = [], np.zeros(len(param.free))
     for r, p, b, f, z in zip(reports, problem.problems, fit.blocks, fine, parts, strict=True):
         n = r["samples"]
@@ -200,6 +202,12 @@ def substep_check(
             r["substep_bias"] = {
                 name: 2 * float(abs(d)) / std[name]
                 for name, d in zip(param.free, shift, strict=True) if std.get(name, 0) > 0
+            }  # fmt: skip
+            # The same bias against the value: "2e+11 std" is true and unreadable where the
+            # data are nearly noise-free (std ~ 0); a share of the value says what it costs.
+            r["substep_bias_relative"] = {
+                name: 2 * float(abs(d)) / abs(values[name])
+                for name, d in zip(param.free, shift, strict=True) if values[name] != 0
             }  # fmt: skip
         out.append(r)
     # A first-order step's error halves with the step: value(h) - value(0) = -2 (move to h/2).
