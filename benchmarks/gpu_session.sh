@@ -41,12 +41,16 @@ for P in cuda cpu; do
   tail -3 $OUT/tune_$P.txt
 done
 fi
-# Issue 18 (kern4), one call of at most ~9 min: the located reversal's formulations beside the
-# plain step on the same card, their op counts in the GPU's own compiled program, then the
-# log-posterior's evaluations/s per walker batch on the GPU and on the same machine's CPU.
+# Issue 18 (kern4), one call of at most ~9 min (the timeouts sum to 530 s): the located
+# reversal's formulations beside the plain step at batch 1e6 on the same card, their op counts
+# in the GPU's own compiled program, then the log-posterior's evaluations/s per walker batch on
+# the GPU (unroll 8 first: its rows are the ones that decide) and on the same machine's CPU.
 if [ $PART = issue18 ]; then
-timeout 240 python3 benchmarks/gpu.py $K --variant located,previous,plain --json $OUT/k_variants.json 2>&1 | tee $OUT/k_variants.txt
-timeout 60 python3 benchmarks/gpu_op_count.py 2>&1 | tee $OUT/k_ops.txt
-JAX_PLATFORMS=cuda,cpu timeout 200 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096,65536 --unroll 1,8 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
-JAX_PLATFORMS=cpu timeout 120 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
+timeout 150 python3 benchmarks/gpu.py --batches 1000000 --substeps 10 --unroll 8 --mjx-batches= \
+  --variant located,previous,plain --json $OUT/k_variants.json 2>&1 | tee $OUT/k_variants.txt
+timeout 40 python3 benchmarks/gpu_op_count.py 2>&1 | tee $OUT/k_ops.txt
+JAX_PLATFORMS=cuda,cpu timeout 240 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096,65536 \
+  --unroll 8,1 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
+JAX_PLATFORMS=cpu timeout 100 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 \
+  --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
 fi

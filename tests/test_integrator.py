@@ -1,6 +1,7 @@
 """The plant integrator against closed forms, a tight ODE solver and its own order."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -176,3 +177,53 @@ def test_gradients_finite_at_and_near_zero_velocity(friction, velocity):
     p = jnp.array([0.07, 0.2, 0.3, 0.5, 0.02, 0.4])
     g = jax.grad(final)(p)
     assert np.all(np.isfinite(g))
+
+
+def _gpu_variants():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "gpu_variants.py"
+    spec = importlib.util.spec_from_file_location("gpu_variants", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("friction", ["viscous", "coulomb", "stribeck", "lugre"])
+def test_located_step_equals_its_earlier_formulation_in_value_and_gradient(friction):
+    # The step was rewritten for fewer operations (the plain proximal step plus a reversing
+    # branch); its formulation of 1ecfa0e (three tests on S, the joint at rest a third branch)
+    # is the reference, over states that slide, stick, start from rest and reverse.
+    previous = _gpu_variants().previous_substep
+    velocities = jnp.array([0.0, 1e-9, -1e-9, 1e-4, -1e-4, 3e-3, -3e-3, 0.05, -0.3])
+    torques = jnp.linspace(-1.2, 1.2, 25)
+    v, u = (a.ravel() for a in jnp.meshgrid(velocities, torques))
+    h = 1e-3
+
+    def next_velocity(step, p, v, u):
+        joint = ds.Joint(
+            inertia=p[0],
+            damping=p[1],
+            coulomb=p[2],
+            static=p[3],
+            stribeck_velocity=0.02,
+            offset=p[4],
+            drive=ds.Drive(gear_ratio=10.0, motor_coulomb=0.01),  # F > 0 for every model
+            friction=friction,
+        )
+        state = ds.JointState(jnp.array(0.1), v, jnp.array(1e-5))
+        return step(joint, state, u, h).velocity
+
+    def values_and_gradients(step):
+        f = jax.value_and_grad(functools.partial(next_velocity, step), argnums=(0, 1))
+        return jax.vmap(f, in_axes=(None, 0, 0))(jnp.array([0.05, 0.1, 0.3, 0.45, 0.02]), v, u)
+
+    ours, theirs = values_and_gradients(ds.substep), values_and_gradients(previous)
+    np.testing.assert_allclose(ours[0], theirs[0], rtol=1e-12, atol=1e-15)
+    for mine, reference in zip(ours[1], theirs[1], strict=True):
+        np.testing.assert_allclose(mine, reference, rtol=1e-9, atol=1e-12)
+    # The grid reaches every branch: sliding on, stopping (v_next == 0), reversing.
+    stopped = np.asarray(theirs[0]) == 0
+    reversed_ = np.asarray(v * theirs[0]) < 0
+    assert stopped.any() and reversed_.any() and (~stopped & ~reversed_).any()
