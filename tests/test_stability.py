@@ -20,6 +20,23 @@ def test_discrete_plant_matches_scipy_zoh(kh, bh):
     np.testing.assert_allclose([float(n1), float(n0)], num, rtol=1e-8, atol=1e-18)
 
 
+def test_the_plants_exponential_is_scipys_over_every_scale_a_joint_gives():
+    # The augmented [q, dq, u] matrix times T for inertias 1 g..10 kg m^2, dampings 1e-3..10,
+    # human springs 1e-2..1e4 and ticks 0.1..10 ms: norms from 1e-4 to 1e5 (0 to 18 squarings).
+    from scipy.linalg import expm as scipy_expm
+
+    from tune._stability import expm
+
+    rng = np.random.default_rng(0)
+    ours = jax.jit(expm)
+    for _ in range(200):
+        i, c, k, t = (10 ** rng.uniform(lo, hi) for lo, hi in ((-3, 1), (-3, 1), (-2, 4), (-4, -2)))
+        a = np.array([[0.0, 1.0, 0.0], [-k / i, -c / i, 1 / i], [0.0, 0.0, 0.0]]) * t
+        want = scipy_expm(a)
+        row = np.max(np.abs(want), axis=1, keepdims=True)  # e^a's rows differ by 1e6
+        np.testing.assert_array_less(np.abs(np.asarray(ours(a)) - want) / row, 1e-10)
+
+
 @pytest.mark.parametrize("kd", [0.0, 0.4])
 @pytest.mark.parametrize("d", [0, 1])
 def test_stability_limit_agrees_with_hulin_for_small_inertia(kd, d):

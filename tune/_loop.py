@@ -29,7 +29,14 @@ from jaxtyping import Array, ArrayLike, Float
 import diffsim
 
 from ._passivity import passivity_limit, passivity_margin
-from ._stability import margins, spectral_radius, stability_limit
+from ._stability import (
+    discrete_plant,
+    loop_polynomial,
+    margins,
+    polynomial_radius,
+    spectral_radius,
+    stability_limit,
+)
 
 
 class SampledLoop(eqx.Module):
@@ -148,15 +155,26 @@ class SampledLoop(eqx.Module):
         all < 1 iff the requirement holds (up to the rotations sampled)."""
         gain = 10 ** (requirements.min_gain_margin_db / 20)
         phase = math.radians(requirements.min_phase_margin_deg)
-        nominal = self.spectral_radius(kp, kd, human_stiffness)
-        scaled = self.spectral_radius(gain * kp, gain * kd, human_stiffness)
-        turned = [
-            self.spectral_radius(kp, kd, human_stiffness, rotation=f * phase)
-            for f in requirements.rotations
-            if phase > 0
-        ]
-        worst_turn = jnp.max(jnp.stack(turned), axis=0) if turned else nominal
-        return jnp.stack(jnp.broadcast_arrays(nominal, scaled, worst_turn), axis=-1)
+        rotations = [f * phase for f in requirements.rotations if phase > 0]
+
+        def one(inertia, damping, kp, kd, kh):
+            # One plant (one matrix exponential) for the nominal, scaled and turned loops.
+            plant = discrete_plant(inertia, damping, self.sample_period, kh, self.human_damping)
+
+            def radius(p, d, rotation=0.0):
+                return polynomial_radius(
+                    loop_polynomial(plant, p, d, self.sample_period, self.delay_samples, rotation)
+                )
+
+            nominal = radius(kp, kd)
+            scaled = radius(gain * kp, gain * kd)
+            turned = [radius(kp, kd, r) for r in rotations]
+            worst_turn = jnp.max(jnp.stack(turned)) if turned else nominal
+            return jnp.stack([nominal, scaled, worst_turn])
+
+        return jnp.vectorize(one, signature="(),(),(),(),()->(k)")(
+            self.inertia, self.damping, kp, kd, human_stiffness
+        )
 
     def stability_limit(self, kd: ArrayLike, human_stiffness: float) -> Float[Array, "*batch"]:
         """The largest K_p [N m/rad] with the loop stable for all of (0, K_p] at K_d."""

@@ -21,9 +21,33 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
+
+
+# Taylor order and squarings of `expm`: after scaling to an L1 norm <= 1/2 the truncation error
+# is below 0.5^19 / 19! ~ 1e-23, far under double rounding; 2^40 covers any norm a joint
+# and tick give (|K_h T / I| of 1e4 N m/rad over 1 g at 1 ms is 1e4).
+TAYLOR_ORDER, MAX_SQUARINGS, SCALED_NORM = 18, 40, 0.5
+
+
+def expm(a: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """e^a by scaling, a Taylor polynomial and squaring (Horner, fixed order).
+
+    Not `jax.scipy.linalg.expm`: its Pade selection (orders 3 to 13, an LU solve, branches)
+    is some 4 s of XLA compile time on a small CPU, and the tuner's constraints trace it once
+    per human stiffness in every program (start, step, checks); this one is a few 3x3
+    products (agreement with scipy's expm to rounding: tests/test_stability.py). Its squaring
+    loop has a fixed trip count, so it stays reverse-differentiable.
+    """
+    norm = jnp.max(jnp.sum(jnp.abs(a), axis=0))
+    squarings = jnp.clip(jnp.ceil(jnp.log2(norm / SCALED_NORM)), 0, MAX_SQUARINGS)
+    x = a / 2.0**squarings
+    eye = jnp.eye(a.shape[0], dtype=a.dtype)
+    r = eye
+    for k in range(TAYLOR_ORDER, 0, -1):
+        r = eye + (x @ r) / k
+    return jax.lax.fori_loop(0, MAX_SQUARINGS, lambda i, r: jnp.where(i < squarings, r @ r, r), r)
 
 
 def discrete_plant(
@@ -49,7 +73,7 @@ def discrete_plant(
             jnp.stack([zero, zero, zero]),
         ]
     )
-    e = jsl.expm(a * sample_period)
+    e = expm(a * sample_period)
     ad, bd = e[:2, :2], e[:2, 2]
     numerator = jnp.stack([bd[0], ad[0, 1] * bd[1] - ad[1, 1] * bd[0]])
     denominator = jnp.stack([-(ad[0, 0] + ad[1, 1]), ad[0, 0] * ad[1, 1] - ad[0, 1] * ad[1, 0]])
@@ -73,9 +97,22 @@ def characteristic_polynomial(
     `rotation` psi [rad] multiplies the controller by e^{-j psi} (complex coefficients): the
     loop stays stable for every psi up to its phase margin, which is how the tuner requires one.
     """
-    (n1, n0), (a1, a0) = discrete_plant(
-        inertia, damping, sample_period, human_stiffness, human_damping
-    )
+    plant = discrete_plant(inertia, damping, sample_period, human_stiffness, human_damping)
+    return loop_polynomial(plant, kp, kd, sample_period, delay_samples, rotation)
+
+
+def loop_polynomial(
+    plant: tuple[Float[Array, 2], Float[Array, 2]],
+    kp: ArrayLike,
+    kd: ArrayLike,
+    sample_period: float,
+    delay_samples: int = 0,
+    rotation: float = 0.0,
+) -> Float[Array, " d+4"]:
+    """`characteristic_polynomial` from a `discrete_plant` already made: the plant does not
+    depend on the gains, so the root tests of several gain sets at one (I, b, K_h) share one
+    matrix exponential (each is a large program to compile, and the tuner traces nine)."""
+    (n1, n0), (a1, a0) = plant
     c1 = kp + kd / sample_period
     c0 = -kd / sample_period
     zeros = jnp.zeros(delay_samples + 1, dtype=n1.dtype)
@@ -90,14 +127,22 @@ def characteristic_polynomial(
     return open_part.at[-3:].add(feedback)
 
 
-def closed_loop_poles(*args, **kwargs) -> Array:
-    """Roots of `characteristic_polynomial` (same arguments), as companion eigenvalues."""
-    p = characteristic_polynomial(*args, **kwargs)
+def polynomial_radius(p: Array) -> Float[Array, ""]:
+    """Largest |root| of the polynomial p (highest power first), as companion eigenvalues."""
+    return jnp.max(jnp.abs(_companion_roots(p)))
+
+
+def _companion_roots(p: Array) -> Array:
     n = p.shape[0] - 1
     companion = jnp.zeros((n, n), dtype=p.dtype)
     companion = companion.at[0, :].set(-p[1:] / p[0])
     companion = companion.at[jnp.arange(1, n), jnp.arange(n - 1)].set(1.0)
     return jnp.linalg.eigvals(companion)
+
+
+def closed_loop_poles(*args, **kwargs) -> Array:
+    """Roots of `characteristic_polynomial` (same arguments), as companion eigenvalues."""
+    return _companion_roots(characteristic_polynomial(*args, **kwargs))
 
 
 def spectral_radius(*args, **kwargs) -> Float[Array, ""]:
