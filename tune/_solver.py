@@ -161,9 +161,8 @@ def first_point(x0, problem: Problem, static: Static):
 
 @functools.partial(jax.jit, static_argnames=("static", "tol", "m"))
 def _start(x0, problem: Problem, static: Static, tol: float, m: int) -> Carry:
-    x0 = project_halfspace_box(x0, problem.a, problem.c, *problem.bounds)
-    # The passivity polyhedron is convex and holds the corner: the segment stays inside X.
-    x0 = feasible_start(x0, problem, static)
+    """The carry at x0, the point `first_point` gave: its bisection is that program's, run
+    once (the tuner calls it first for the curvature), not traced and compiled again here."""
     f, g = terms(x0, problem, static)
     lam, mu = jnp.zeros(m), jnp.asarray(MU_START)
     state = _solver(problem, static, tol).init_state(x0, None, lam, mu)
@@ -292,7 +291,8 @@ def solve(
             f"resuming tuning at iteration {int(carry.state.iter_num)} from {options.checkpoint}",
         )
     else:
-        carry = _start(x0, problem, static, tol, m)
+        # The passivity polyhedron is convex and holds the corner: the segment stays inside X.
+        carry = _start(first_point(x0, problem, static), problem, static, tol, m)
     resumed_from = int(carry.state.iter_num) if options.resume else 0
     every = options.checkpoint_every if options.checkpoint is not None else options.maxiter
     step = 1 if progress is not None else every

@@ -31,6 +31,7 @@ from jaxtyping import Array, ArrayLike, Float
 TAYLOR_ORDER, MAX_SQUARINGS, SCALED_NORM = 18, 40, 0.5
 
 
+@jax.jit  # one program for the eager callers too (the phase margin's plant, per check)
 def expm(a: Float[Array, "n n"]) -> Float[Array, "n n"]:
     """e^a by scaling, a Taylor polynomial and squaring (Horner, fixed order).
 
