@@ -24,7 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-
 # Taylor order and squarings of `expm`: after scaling to an L1 norm <= 1/2 the truncation error
 # is below 0.5^19 / 19! ~ 1e-23, far under double rounding; 2^40 covers any norm a joint
 # and tick give (|K_h T / I| of 1e4 N m/rad over 1 g at 1 ms is 1e4).
@@ -36,10 +35,10 @@ def expm(a: Float[Array, "n n"]) -> Float[Array, "n n"]:
     """e^a by scaling, a Taylor polynomial and squaring (Horner, fixed order).
 
     Not `jax.scipy.linalg.expm`: its Pade selection (orders 3 to 13, an LU solve, branches)
-    is some 4 s of XLA compile time on a small CPU, and the tuner's constraints trace it once
-    per human stiffness in every program (start, step, checks); this one is a few 3x3
-    products (agreement with scipy's expm to rounding: tests/test_stability.py). Its squaring
-    loop has a fixed trip count, so it stays reverse-differentiable.
+    compiles in 0.94 CPU s against this one's 0.64 (3x3, best of 3, one pinned core), and the
+    tuner's constraints trace one per human stiffness in every program (start, step, checks);
+    this one is a few 3x3 products, closer to scipy's expm than jax's (tests/test_stability.py).
+    Its squaring loop has a fixed trip count, so it stays reverse-differentiable.
     """
     norm = jnp.max(jnp.sum(jnp.abs(a), axis=0))
     squarings = jnp.clip(jnp.ceil(jnp.log2(norm / SCALED_NORM)), 0, MAX_SQUARINGS)
