@@ -78,9 +78,18 @@ def main() -> int:
         print(f"  {counts['compile'][name]:4d} x {n:7.2f} s  {name}", file=sys.stderr)
     if args.json:
         with open(args.json, "w") as out:
-            json.dump({"wall": wall, "cpu": used, "exit": code, "hits": dict(hits),
-                       **{k: dict(v) for k, v in counts.items()},
-                       **{f"{k}_seconds": dict(v) for k, v in seconds.items()}}, out, indent=1)
+            json.dump(
+                {
+                    "wall": wall,
+                    "cpu": used,
+                    "exit": code,
+                    "hits": dict(hits),
+                    **{k: dict(v) for k, v in counts.items()},
+                    **{f"{k}_seconds": dict(v) for k, v in seconds.items()},
+                },
+                out,
+                indent=1,
+            )
     return code
 
 
