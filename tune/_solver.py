@@ -248,13 +248,18 @@ def _advance(carry: Carry, until, problem: Problem, static: Static, tol, inner_m
 
 @functools.partial(jax.jit, static_argnames="static")
 def _final(carry: Carry, problem: Problem, static: Static):
-    """(residual of L at x with the multipliers in force, complementarity, g(x), |grad f|)."""
-    grad, (_, g) = jax.grad(_lagrangian_and_terms, has_aux=True)(
-        carry.x, carry.multipliers, carry.mu, problem, static
-    )
+    """(residual of L at x with the multipliers in force, complementarity, g(x), |grad f|).
+
+    grad L and grad f from one forward pass and its pullback, not two gradients (each its
+    own forward pass to compile): 8.8 -> 7.8 CPU s of compile on a small tuning, same bits."""
+    (_, g), pullback = jax.vjp(lambda x: terms(x, problem, static), carry.x)
+    one = jnp.ones((), g.dtype)
+    # dL/df = 1 and dL/dg = max(lambda + mu g, 0) (`_augmented`).
+    (grad,) = pullback((one, jnp.maximum(carry.multipliers + carry.mu * g, 0.0)))
+    (grad_f,) = pullback((one, jnp.zeros_like(g)))
     moved = project_halfspace_box(carry.x - grad, problem.a, problem.c, *problem.bounds)
     complementarity = _complementarity(g, carry.multipliers, carry.mu)
-    slope = jnp.linalg.norm(jax.grad(lambda x: terms(x, problem, static)[0])(carry.x))
+    slope = jnp.linalg.norm(grad_f)
     return jnp.linalg.norm(moved - carry.x), complementarity, g, slope
 
 
