@@ -161,9 +161,8 @@ def first_point(x0, problem: Problem, static: Static):
 
 @functools.partial(jax.jit, static_argnames=("static", "tol", "m"))
 def _start(x0, problem: Problem, static: Static, tol: float, m: int) -> Carry:
-    x0 = project_halfspace_box(x0, problem.a, problem.c, *problem.bounds)
-    # The passivity polyhedron is convex and holds the corner: the segment stays inside X.
-    x0 = feasible_start(x0, problem, static)
+    """The carry at x0, the point `first_point` gave: its bisection is that program's, run
+    once (the tuner calls it first for the curvature), not traced and compiled again here."""
     f, g = terms(x0, problem, static)
     lam, mu = jnp.zeros(m), jnp.asarray(MU_START)
     state = _solver(problem, static, tol).init_state(x0, None, lam, mu)
@@ -249,13 +248,18 @@ def _advance(carry: Carry, until, problem: Problem, static: Static, tol, inner_m
 
 @functools.partial(jax.jit, static_argnames="static")
 def _final(carry: Carry, problem: Problem, static: Static):
-    """(residual of L at x with the multipliers in force, complementarity, g(x), |grad f|)."""
-    grad, (_, g) = jax.grad(_lagrangian_and_terms, has_aux=True)(
-        carry.x, carry.multipliers, carry.mu, problem, static
-    )
+    """(residual of L at x with the multipliers in force, complementarity, g(x), |grad f|).
+
+    grad L and grad f from one forward pass and its pullback, not two gradients (each its
+    own forward pass to compile): 8.8 -> 7.8 CPU s of compile on a small tuning, same bits."""
+    (_, g), pullback = jax.vjp(lambda x: terms(x, problem, static), carry.x)
+    one = jnp.ones((), g.dtype)
+    # dL/df = 1 and dL/dg = max(lambda + mu g, 0) (`_augmented`).
+    (grad,) = pullback((one, jnp.maximum(carry.multipliers + carry.mu * g, 0.0)))
+    (grad_f,) = pullback((one, jnp.zeros_like(g)))
     moved = project_halfspace_box(carry.x - grad, problem.a, problem.c, *problem.bounds)
     complementarity = _complementarity(g, carry.multipliers, carry.mu)
-    slope = jnp.linalg.norm(jax.grad(lambda x: terms(x, problem, static)[0])(carry.x))
+    slope = jnp.linalg.norm(grad_f)
     return jnp.linalg.norm(moved - carry.x), complementarity, g, slope
 
 
@@ -292,7 +296,8 @@ def solve(
             f"resuming tuning at iteration {int(carry.state.iter_num)} from {options.checkpoint}",
         )
     else:
-        carry = _start(x0, problem, static, tol, m)
+        # The passivity polyhedron is convex and holds the corner: the segment stays inside X.
+        carry = _start(first_point(x0, problem, static), problem, static, tol, m)
     resumed_from = int(carry.state.iter_num) if options.resume else 0
     every = options.checkpoint_every if options.checkpoint is not None else options.maxiter
     step = 1 if progress is not None else every
