@@ -39,6 +39,7 @@ from ._loop import SampledLoop
 from ._options import Constraints, Solver, default_margin
 from ._problem import Problem, Static, constraint_names, curvature, objective_scale, stretch
 from ._solver import Progress, first_point, solve
+from ._subset import Subset, optimise_subset
 from ._verify import spread, traces, verify
 
 DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
@@ -188,12 +189,13 @@ def tune(
     start = dict(default_baseline(structure, joint, task) if baseline is None else baseline)
     gains_start = np.array([start[n] for n in gain_names])
     mesh = batch_mesh() if mesh is None else mesh
-    rows, weights = spread(joints, samples is not None, mesh)
+    subset = _subset(joints, samples, solver, constraints.fraction)
+    rows, weights = spread(_take(joints, subset), samples is not None, mesh, _weights(subset))
     static = Static(
         structure,
         constraints.stability,
         float(constraints.fraction) if samples is not None else 1.0,
-        int(np.shape(np.asarray(joints.total_damping))[0]),
+        len(subset.indices) if subset is not None else 1,
         float(task.torque_limit),
         float(task.velocity_limit),
     )
@@ -286,6 +288,7 @@ def tune(
             "result (the optimiser ended at a worse point; see optimiser.stop)"
         )
         tuned, report = dict(baseline_gains), base
+    warnings += _outside_subset(report, subset)
     feasible = _feasible(report)
     return TunedGains(
         structure=structure,
@@ -301,7 +304,7 @@ def tune(
         baseline_performance=base["performance"],
         constraints=report["constraints"],
         baseline_constraints=base["constraints"],
-        robust=report["robust"],
+        robust=_with_subset(report["robust"], subset),
         optimiser={
             "method": "augmented Lagrangian around jaxopt.ProjectedGradient",
             "iterations": outcome.iterations,
@@ -446,3 +449,49 @@ def _joints_and_damping(joint, samples, names, fraction):
     b = np.asarray(joints.total_damping)
     # The (1 - fraction) quantile from below: at least `fraction` of samples have b >= it.
     return joints, float(np.quantile(b, 1.0 - fraction, method="lower"))
+
+
+def _subset(joints, samples, solver: Solver, fraction: float) -> Subset | None:
+    """The samples the optimiser works on (`tune._subset`); None without samples."""
+    if samples is None:
+        return None
+    b, inertia = np.asarray(joints.total_damping), np.asarray(joints.total_inertia)
+    return optimise_subset(b, inertia, solver.samples, fraction)
+
+
+def _take(joints, subset: Subset | None):
+    if subset is None or len(subset.indices) == np.shape(np.asarray(joints.total_damping))[0]:
+        return joints
+    return jax.tree.map(lambda leaf: jnp.asarray(leaf)[subset.indices], joints)
+
+
+def _weights(subset: Subset | None):
+    return None if subset is None else subset.weights
+
+
+def _with_subset(robust, subset: Subset | None):
+    """The verification's report over all samples, and which ones the optimiser saw."""
+    if robust is None or subset is None:
+        return robust
+    optimised = {"samples": len(subset.indices), "of": robust["samples"], "chosen": subset.chosen}
+    return {**robust, "optimised_over": optimised}
+
+
+def _outside_subset(report, subset: Subset | None) -> list[str]:
+    """A constraint whose share falls short over all samples only at samples the optimiser
+    did not see: say so (the verdict and the binding constraint come from all samples)."""
+    robust = report["robust"]
+    if robust is None or subset is None or len(subset.indices) == robust["samples"]:
+        return []
+    seen = set(subset.indices.tolist())
+    out = []
+    for name, share in robust["fractions"].items():
+        unseen = [i for i in robust["violations"][name] if i not in seen]
+        if share < robust["fraction"] and unseen:
+            out.append(
+                f"{name} holds for {100 * share:.2f} % of all {robust['samples']} samples, short "
+                f"of {100 * robust['fraction']:g} %; the optimiser worked on "
+                f"{len(seen)} of them and {len(unseen)} of the failing samples (first "
+                f"{unseen[0]}) were not among those (a larger solver `samples` sees them)"
+            )
+    return out

@@ -59,6 +59,9 @@ class Solver:
         checkpoint: `.npz` the optimiser's state is written to (atomically) every
             `checkpoint_every` iterations and at the end; `resume` continues from it with
             the iterates an uninterrupted run takes.
+        samples: with a posterior, the optimiser works on at most this many of its samples
+            (`tune._subset.optimise_subset`: the lowest-damping ones, the inertia extremes,
+            a stratification of the rest); None: all. The verification always uses all.
     """
 
     maxiter: int = 100
@@ -67,8 +70,11 @@ class Solver:
     checkpoint: str | os.PathLike | None = None
     checkpoint_every: int = 10
     resume: bool = False
+    samples: int | None = None
 
     def __post_init__(self):
+        if self.samples is not None and self.samples < 1:
+            raise ValueError(f"samples must be at least 1 (or None: all), got {self.samples}")
         if self.maxiter < 1 or self.checkpoint_every < 1 or self.inner_maxiter < 1:
             raise ValueError("maxiter, inner_maxiter and checkpoint_every must be at least 1")
         if not self.tol > 0:

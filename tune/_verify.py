@@ -31,15 +31,16 @@ def batch_terms(structure: str, gains, joints: diffsim.Joint, task: O.Task) -> d
 _batch_terms = jax.jit(batch_terms, static_argnames="structure")
 
 
-def spread(joints, robust: bool, mesh: Mesh):
+def spread(joints, robust: bool, mesh: Mesh, weights=None):
     """(joints, weights): the samples padded and sharded over the mesh when robust and there
-    are several devices; weight 1 per sample, 0 per padding row."""
+    are several devices; `weights` per sample (default 1), 0 per padding row."""
     sharded = robust and mesh.devices.size > 1
     n = int(np.shape(jax.tree.leaves(joints)[0])[0])
     if sharded:
         joints, n = shard_padded(joints, mesh)
     rows = int(np.shape(jax.tree.leaves(joints)[0])[0])
-    weights = jnp.where(jnp.arange(rows) < n, 1.0, 0.0)
+    per_sample = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    weights = jnp.asarray(np.concatenate([per_sample, np.zeros(rows - n)]))
     return joints, shard_batch(weights, mesh) if sharded else weights
 
 

@@ -78,6 +78,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--maxiter", type=int, default=60, help="optimiser iterations")
     parser.add_argument("--substeps", type=int, default=5, help="plant substeps per tick")
     parser.add_argument(
+        "--optimise-samples",
+        type=int,
+        default=128,
+        metavar="N",
+        help="with --posterior, optimise over at most N of its samples (the lowest-damping "
+        "ones, the inertia extremes, a stratification of the rest; 0: all); the shares and "
+        "performance printed are verified over all of them (default %(default)d)",
+    )
+    parser.add_argument(
         "--checkpoint-every",
         type=int,
         default=10,
@@ -125,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
     from tune._checkpoint import checkpoint_path
 
     checkpoint = checkpoint_path(args.output)
+    if args.optimise_samples < 0:
+        raise InputError(f"--optimise-samples {args.optimise_samples} must be >= 0 (0: all)")
     if args.checkpoint_every < 1:
         raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
     if args.resume and not checkpoint.exists():
@@ -175,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoint=checkpoint,
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
+        samples=args.optimise_samples or None,
     )
     from rich.console import Console
 
@@ -401,6 +413,7 @@ def _print(result) -> None:
         r = result.robust
         print(
             f"robust: {r['samples']} samples, all constraints hold for {100 * r['fraction_all']:.2f} %"
+            + _optimised_over(r)
         )
     print(
         f"convergence: {'converged' if o['converged'] else 'NOT converged'} after "
@@ -410,6 +423,13 @@ def _print(result) -> None:
     )
     for warning in result.warnings:
         print(f"diffsim tune: warning: {warning}", file=sys.stderr)
+
+
+def _optimised_over(robust) -> str:
+    o = robust.get("optimised_over")
+    if o is None or o["samples"] == o["of"]:
+        return ""
+    return f" (verified over all; the optimiser worked on {o['samples']} of them)"
 
 
 def _walking(args: argparse.Namespace) -> int:
