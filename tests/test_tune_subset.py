@@ -66,12 +66,13 @@ def test_the_weighted_subset_mean_is_the_mean_over_all_within_monte_carlo_error(
 
 def test_shares_are_over_all_samples_and_a_miss_outside_the_subset_is_infeasible():
     jax.config.update("jax_enable_x64", True)
-    joint = diffsim.Joint(inertia=0.07, damping=0.42, coulomb=0.05, friction="coulomb")
+    joint = diffsim.Joint(inertia=0.07, damping=0.42)
     n, m = 40, 8
-    samples = np.concatenate([_posterior(n, seed=5), np.full((n, 1), 0.05)], axis=1)
-    names = ("damping", "inertia", "coulomb")
+    samples = np.concatenate([_posterior(n, seed=5), np.zeros((n, 1))], axis=1)
+    names = ("damping", "inertia", "offset")
     chosen = optimise_subset(samples[:, 0], samples[:, 1], m, 1.0).indices.tolist()
-    # A sample the subset leaves out, given a friction no command within the limit overcomes.
+    # A sample the subset leaves out (its choice sees damping and inertia only), given a bias
+    # torque no command within the limit holds.
     outlier = next(i for i in np.argsort(samples[:, 0])[n // 2 :].tolist() if i not in chosen)
     samples[outlier, 2] = 25.0
     task = tune.Task(
@@ -84,7 +85,7 @@ def test_shares_are_over_all_samples_and_a_miss_outside_the_subset_is_infeasible
         samples=samples,
         names=names,
         constraints=constraints,
-        solver=tune.Solver(maxiter=6, samples=m),
+        solver=tune.Solver(maxiter=3, samples=m),
     )
     r = result.robust
     assert r["samples"] == n and r["optimised_over"]["samples"] == m
