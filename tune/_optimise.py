@@ -16,7 +16,11 @@ only when all hold.
 With parameter samples (a posterior) the objective is the mean over the samples (`vmap`),
 the passivity constraint uses the (1 - fraction) quantile of the damping, the others the
 fraction-quantile over samples, and the verification reports per constraint the share of
-samples that meet it. Samples lie along a 1-D device mesh (padded rows weigh zero).
+samples that meet it. Samples lie along a 1-D device mesh (padded rows weigh zero). Past
+`Solver.samples` of them the optimiser works on a weighted subset (`tune._subset`: the
+lowest-damping samples, the inertia extremes, a stratification by damping); the passivity
+quantile and the verification (every share and performance number) use all of them, and
+`robust["optimised_over"]` says how many it saw.
 """
 
 from __future__ import annotations
