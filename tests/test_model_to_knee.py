@@ -14,7 +14,7 @@ import pytest
 
 import diffsim
 import diffsim.leg
-import tune._walking
+import tune._walking_solve
 from diffsim._cli import main
 
 
@@ -49,12 +49,12 @@ def test_simulate_and_tune_walk_the_same_knee_from_one_model_file(tmp_path, monk
         seen["simulate"] = joints
         raise _Walked
 
-    def tune_walking(joints, **_):
+    def tune_walking(joints, *_):
         seen["tune"] = joints
         raise _Walked
 
     monkeypatch.setattr(diffsim.leg, "simulate_walking", simulate_walking)
-    monkeypatch.setattr(tune._walking, "tune_walking", tune_walking)
+    monkeypatch.setattr(tune._walking_solve, "tune_walking", tune_walking)
     model = _model_file(tmp_path)
     _cli("simulate", "--model", model, "--trial", "walking", "-o", tmp_path / "walk.mcap")
     _cli("tune", model, "--task", "walking", "-o", tmp_path / "gains.json")

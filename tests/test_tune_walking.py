@@ -9,20 +9,20 @@ import numpy as np
 import pytest
 
 import diffsim
+import tune
 from diffsim import leg
 from diffsim._cli import main
 from tune import passivity_margin, spectral_radius
+from tune._document import gains_from_document
 from tune._walking import (
     STATES,
     _space,
     central_difference_gradient,
     leg_joints,
-    tune_walking,
     walking_constraints,
     walking_errors,
     walking_start,
 )
-from tune._walking_document import gains_from_document
 
 T = 1e-3
 B = 0.4169  # Elery's drive damping [N m s/rad], knee and ankle
@@ -197,15 +197,16 @@ def test_cli_walking_tunes_end_to_end(tmp_path, capsys):
 @pytest.mark.slow
 def test_tuning_a_stride_lowers_knee_and_ankle_errors():
     joints, reference = leg.elery_joints(), leg.load_reference_gait()
-    result = tune_walking(joints, speed=1.1, strides=1.0, maxiter=20)
+    task = tune.WalkingTask(speed=1.1, strides=1.0)
+    result = tune.tune(joints, task, solver=tune.Solver(maxiter=20))
     assert all(c["ok"] for c in result.constraints.values())
-    for name in ("rms_knee", "rms_ankle"):
-        assert result.performance[name] < result.table_performance[name]
-    assert result.performance["objective"] < result.start_performance["objective"]
+    for name in ("rms_knee", "rms_ankle"):  # the baseline is the table gains
+        assert result.performance[name] < result.baseline_performance[name]
+    assert result.performance["objective"] < result.walking.start_performance["objective"]
     # A fresh simulation, compiled apart from the tuner's: over a whole stride with contact
     # the walk is sensitive at the last ulp (the RMS moves by up to ~35 %), so the check is
     # that the tuned gains still beat the table's in it, not bit equality.
     trial = leg.walking_trial(reference, speed=1.1, strides=1.0)
-    fresh = np.asarray(walking_errors(result.gains, joints, reference, trial))
+    fresh = np.asarray(walking_errors(result.walking.gains, joints, reference, trial))
     table = np.asarray(walking_errors(leg.table_gains(1.1), joints, reference, trial))
     assert np.all(fresh < table)

@@ -2,8 +2,9 @@
 
 Passivity (Colgate and Schenkel) and coupled stability (Elery Appendix B) of sampled PD laws,
 and gain tuning through `diffsim.simulate` with every limit a constraint (an augmented
-Lagrangian around a projected gradient), robust over a posterior. `SampledLoop` is the one
-home of the sampled loop's passivity and stability maths.
+Lagrangian around a projected gradient), robust over a posterior; one entry for every task,
+`tune(joint, Task(...))` or `tune(leg_joints, WalkingTask(...))`, one result `TunedGains`.
+`SampledLoop` is the one home of the sampled loop's passivity and stability maths.
 
 Names are loaded on first use (PEP 562), so `diffsim --help` does not pay for importing JAX,
 and walking tuning (MuJoCo MJX and the leg, about a second) only when asked for.
@@ -30,7 +31,7 @@ _EXPORTS = {
     "Constraints": "._options",
     "Solver": "._options",
     "default_margin": "._options",
-    "TunedGains": "._optimise",
+    "TunedGains": "._result",
     "batch_joints": "._optimise",
     "default_baseline": "._optimise",
     "default_bounds": "._optimise",
@@ -54,8 +55,9 @@ _EXPORTS = {
     "spectral_radius": "._stability",
     "stability_limit": "._stability",
     "stability_region": "._stability",
-    "tune_walking": "._walking",
-    "WalkingTuned": "._walking",
+    "WalkingDetails": "._result",
+    "WalkingSolver": "._options",
+    "WalkingTask": "._walking_task",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -5,7 +5,8 @@ samples, the task, the bounds, the static options), so a checkpoint is only ever
 the problem that wrote it. `write_checkpoint` goes through `diffsim._files.atomic_open`
 (temporary sibling, fsync, rename): a kill at any moment leaves the previous checkpoint or the
 new one, never half of one. `read_checkpoint` rebuilds the pytree from a template of the
-state (`jax.eval_shape` of the start), checking every leaf's shape and dtype.
+state (`jax.eval_shape` of the start, or the start itself), checking every leaf's shape and
+dtype; an `AnyLength` leaf takes a 1-D array of any length (a record that grows per iteration).
 """
 
 from __future__ import annotations
@@ -21,6 +22,19 @@ import numpy as np
 from diffsim import InputError
 from diffsim._files import atomic_open, read_npz
 from diffsim._fingerprint import fingerprint as fingerprint  # tune._optimise's key
+
+
+class AnyLength:
+    """A template leaf: a 1-D array of `dtype` and any length."""
+
+    def __init__(self, dtype):
+        self.dtype, self.shape = np.dtype(dtype), None
+
+
+def _fits(leaf: np.ndarray, template) -> bool:
+    if template.shape is None:  # AnyLength
+        return leaf.ndim == 1 and leaf.dtype == template.dtype
+    return leaf.shape == template.shape and leaf.dtype == template.dtype
 
 
 def checkpoint_path(output: str | os.PathLike) -> Path:
@@ -54,7 +68,7 @@ def read_checkpoint(path: str | os.PathLike, template: Any, key: str) -> Any:
     leaves = []
     for i, shape in enumerate(shapes):
         leaf = data.get(f"leaf_{i}")
-        if leaf is None or leaf.shape != shape.shape or leaf.dtype != shape.dtype:
+        if leaf is None or not _fits(leaf, shape):
             raise InputError(f"not a readable checkpoint (state leaf {i} is wrong)", path=path)
         if leaf.dtype.kind == "f" and np.any(np.isnan(leaf)):  # inf is a solver's "not yet"
             raise InputError(f"not a usable checkpoint (state leaf {i} holds NaN)", path=path)

@@ -21,9 +21,7 @@ samples that meet it. Samples lie along a 1-D device mesh (padded rows weigh zer
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,42 +36,12 @@ from . import _objectives as O
 from ._loop import SampledLoop
 from ._options import Constraints, Solver, default_margin
 from ._problem import Problem, Static, constraint_names, curvature, objective_scale, stretch
+from ._result import TunedGains
 from ._solver import Progress, first_point, solve
 from ._verify import spread, traces, verify
+from ._walking_task import WalkingTask
 
 DEFAULT_CONSTRAINTS, DEFAULT_SOLVER = Constraints(), Solver()
-
-
-@dataclasses.dataclass(frozen=True)
-class TunedGains:
-    """What `tune` found and how it checked it (plain floats, JSON-ready via `gains_document`).
-
-    status: "feasible" (every constraint holds in the fresh check) or "infeasible";
-    binding: (constraint, margin) of the worst constraint (None when feasible); gains,
-    baseline: name -> value [SI]; performance, baseline_performance: the task's metrics (mean
-    over samples when robust); constraints, baseline_constraints: every constraint's margin
-    and verdict; robust: sample counts, shares and violating sample indices (None without
-    samples); optimiser: method, iterations, residual, stop reason, multipliers; warnings:
-    what a reader must know about the result; traces: before/after trajectories.
-    """
-
-    structure: str
-    task: str
-    objective_name: str
-    sample_period: float
-    kind: str
-    status: str
-    binding: tuple[str, float] | None
-    gains: dict[str, float]
-    baseline: dict[str, float]
-    performance: dict[str, float]
-    baseline_performance: dict[str, float]
-    constraints: dict[str, Any]
-    baseline_constraints: dict[str, Any]
-    robust: dict[str, Any] | None
-    optimiser: dict[str, Any]
-    warnings: tuple[str, ...]
-    traces: dict[str, list[float]]
 
 
 def batch_joints(
@@ -133,8 +101,8 @@ def default_baseline(structure: str, joint: diffsim.Joint, task: O.Task) -> dict
 
 
 def tune(
-    joint: diffsim.Joint,
-    task: O.Task,
+    joint: diffsim.Joint | diffsim.leg.LegJoints,
+    task: O.Task | WalkingTask,
     *,
     structure: str = "pd",
     baseline: Mapping[str, float] | None = None,
@@ -148,8 +116,11 @@ def tune(
     """Tune a controller's gains for a task.
 
     Args:
-        joint: the identified (nominal) plant.
-        task: the trial, targets and torque / velocity limits (`tune.Task`).
+        joint: the identified (nominal) plant; for a `tune.WalkingTask` the leg's knee and
+            ankle (`diffsim.leg.LegJoints`, their total damping b sets the passive sets).
+        task: the trial, targets and torque / velocity limits (`tune.Task`), or the gait the
+            walking controller's per-state gains are tuned to (`tune.WalkingTask`: structure,
+            baseline, samples and mesh do not apply; see `tune._walking_solve`).
         structure: "pd", "friction_feedforward" or "admittance" (an admittance over a PD).
         baseline: the gains to start from and compare with (defaults: `default_baseline`).
         samples, names: parameter samples [n, p] (a posterior) and their parameter names:
@@ -164,6 +135,24 @@ def tune(
         diffsim.InputError: no gains are passive with this damping and margin, or the
             structure does not fit the task (messages name the parameter).
     """
+    if isinstance(task, WalkingTask):
+        unused = {"structure": structure != "pd", "baseline": baseline is not None}
+        unused |= {"samples": samples is not None, "mesh": mesh is not None}
+        unused["constraints.bounds"] = bool(constraints.bounds)
+        for name, given in unused.items():
+            if given:
+                raise diffsim.InputError(
+                    f"the walking task takes no {name}", parameter=name.split(".")[-1]
+                )
+        from . import _walking_solve  # the leg and MuJoCo MJX: only when a walk is tuned
+
+        return _walking_solve.tune_walking(joint, task, constraints, solver, progress)
+    if constraints.human_damping:
+        raise diffsim.InputError(
+            "human_damping is used by the walking task only (the stability requirement of "
+            f"task {task.kind!r} couples a pure spring)",
+            parameter="human_damping",
+        )
     gain_names = tuple(O.STRUCTURES[structure])
     period = task.inputs.sample_period
     if structure == "admittance" and task.kind != "impedance":

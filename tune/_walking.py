@@ -1,5 +1,7 @@
-"""tune_walking: the finite-state walking controller's per-state impedance gains, tuned to
-track the reference gait inside each state's passive (and so coupled-stable) set.
+"""The walking task's problem: the finite-state walking controller's per-state impedance
+gains, tuned (`tune.tune(leg_joints, tune.WalkingTask(...))`, the solve in
+`tune._walking_solve`) to track the reference gait inside each state's passive (and so
+coupled-stable) set.
 
 Parameters: K_p and K_d of knee and ankle in early stance, mid-stance, push-off and swing
 (touchdown blends back to early stance's), and the early and mid-stance equilibrium angles
@@ -31,18 +33,13 @@ the 1.1 m/s table gains over one stride: d loss / d K_p (early-stance knee) by r
 1.2e-3 (1), 1.0e-4 (10). So the gradient used is a central difference over a step that
 spans many kinks (`step`, a fraction of each parameter's box: the slope of the loss
 smoothed over that width), computed as one vmapped batch of 2 x 20 walks and given to JAX
-as the objective's `custom_vjp`. jaxopt's `ProjectedGradient` (no momentum, backtracking on the
-loss itself) takes the steps, run eagerly around two compiled functions (one walk, and the
-batch); a step that raises the loss (jaxopt accepts one when its line search runs out, and
-resets the step size) is refused and the step halved, so the tuned loss is never above the
-start's. Each iteration: 40 walks for the gradient, up to `maxls` + 2 single walks.
+as the objective's `custom_vjp` (the steps: `tune._walking_solve`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -53,42 +50,14 @@ from jaxtyping import Array, Float
 
 from diffsim import leg
 
-from ._jaxopt import jaxopt
 from ._loop import SampledLoop
-from ._options import HUMAN_STIFFNESS, default_margin
+from ._options import HUMAN_STIFFNESS
 from ._projection import project_halfspace_box
 
 STATES = leg.STATES[:4]  # rows of WalkingGains.stiffness / damping
 JOINTS = ("knee", "ankle")
 EQUILIBRIUM_RANGE = 0.2  # rad: theta_d may move this far from the table's
 BLEND_POINTS = 11  # points checked along each spline blend between two states
-MAX_REJECTED = 6  # consecutive refused steps that end the solve
-
-
-@dataclasses.dataclass(frozen=True)
-class WalkingTuned:
-    """What `tune_walking` found and how it checked it.
-
-    gains, start, table: `WalkingGains` tuned, the projected start, the gains it started from
-    (`diffsim.leg.walking_gains`: Table IV/V, adapted above 1.3 m/s; `adaptation` says how);
-    performance, start_performance, table_performance: RMS errors (`walking_errors`);
-    constraints: name -> {margin, unit, ok, ...}, per state and joint, for the tuned gains;
-    table_constraints: the same for the table gains; optimiser: method, iterations, timing,
-    objective history.
-    """
-
-    speed: float
-    sample_period: float
-    gains: leg.WalkingGains
-    start: leg.WalkingGains
-    table: leg.WalkingGains
-    performance: dict[str, float]
-    start_performance: dict[str, float]
-    table_performance: dict[str, float]
-    constraints: dict[str, Any]
-    table_constraints: dict[str, Any]
-    optimiser: dict[str, Any]
-    adaptation: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,10 +164,6 @@ def walking_errors(
     return jnp.sqrt(jnp.mean(error * error, axis=0))
 
 
-def _pooled(errors):
-    return jnp.sqrt(jnp.mean(errors * errors))
-
-
 def central_difference_gradient(
     batch: Callable, x: np.ndarray, step: float, lower: np.ndarray, upper: np.ndarray
 ) -> np.ndarray:
@@ -243,163 +208,8 @@ def _radii(kp, kd, joints, sample_period, human_stiffness, human_damping):
     return jnp.stack(out, axis=-2)
 
 
-def tune_walking(
-    joints: leg.LegJoints,
-    *,
-    speed: float = 1.1,
-    subject: str = "able-bodied",
-    reference: leg.ReferenceGait | None = None,
-    strides: float = 1.0,
-    settle: float = 0.0,
-    sample_period: float = 1e-3,
-    margin: float | None = None,
-    human_stiffness: Sequence[float] = HUMAN_STIFFNESS,
-    human_damping: float = 0.0,
-    maxiter: int = 20,
-    step: float = 0.05,
-    maxls: int = 6,
-    stability_weight: float = 1e3,
-    start: leg.WalkingGains | None = None,
-    progress: Callable[[int, float], None] | None = None,
-) -> WalkingTuned:
-    """Tune the walking controller's per-state impedance gains to track the reference gait.
-
-    Args:
-        joints: knee and ankle joint models (their total damping b sets the passive sets).
-        speed: walking speed [m/s] (Table V, 0.9 to 1.6); subject: Table V's rows.
-        reference: the reference stride (default the shipped one).
-        strides: strides in the objective; settle: strides walked before it counts.
-        sample_period: controller tick = MuJoCo step [s].
-        margin: passivity margin delta [N m s/rad] (default 10 % of the smaller damping).
-        human_stiffness: K_h [N m/rad]; human_damping: B_h [N m s/rad].
-        maxiter: projected-gradient iterations (each 2 x 20 + up to `maxls` + 1 walks).
-        step: central-difference half-width, as a fraction of each parameter's box.
-        start: gains to start from (default `diffsim.leg.walking_gains(speed, subject)`: Table
-            IV/V, adapted to this leg above 1.3 m/s), projected first.
-        progress: called with (iteration, objective [rad]) after each iteration.
-
-    Raises:
-        diffsim.InputError: a speed outside Table V, or no passive gains with this margin.
-    """
-    wall = time.perf_counter()
-    reference = leg.load_reference_gait() if reference is None else reference
-    table = walking_start(speed, subject)
-    if margin is None:
-        margin = default_margin(min(float(j.total_damping) for j in (joints.knee, joints.ankle)))
-    space = _space(joints, table, sample_period, margin)
-    trial = leg.walking_trial(
-        reference, speed=speed, strides=settle + strides, sample_period=sample_period
-    )
-    settle_ticks = int(round(settle * trial.period / sample_period))
-    kh = tuple(float(k) for k in human_stiffness)
-
-    def loss(x):
-        return _pooled(walking_errors(space.gains(x), joints, reference, trial, settle_ticks))
-
-    def penalty(x):  # on log |z|max > 0, per state, joint and K_h
-        g = space.gains(x)
-        radii = _radii(g.stiffness, g.damping, joints, sample_period, kh, human_damping)
-        return stability_weight * jnp.mean(jnp.maximum(jnp.log(radii), 0.0))
-
-    # Two compiled walks (one, and a batch of 2 x 20) serve the whole solve; jaxopt runs
-    # eagerly around them (jitting its loop around MJX costs minutes of compile).
-    single, batch = jax.jit(loss), jax.jit(jax.vmap(loss))
-    penalty_and_grad = jax.jit(jax.value_and_grad(penalty))
-    # A passive start, and then exactly on jaxopt's feasible set (a no-op up to rounding).
-    x0 = space.passive_start(table if start is None else start)
-    x0 = np.asarray(space.project(jnp.asarray(x0)))
-    scale = float(single(x0))
-    scale = scale if scale > 0 and math.isfinite(scale) else 1.0
-
-    def value(x):
-        return single(x) / scale + penalty_and_grad(x)[0]
-
-    cache: dict[bytes, np.ndarray] = {}  # a rejected step asks again at the same x
-
-    def gradient(x):
-        key = np.asarray(x).tobytes()
-        if key not in cache:
-            fd = central_difference_gradient(batch, x, step, space.lower, space.upper)
-            cache.clear()
-            cache[key] = fd / scale + np.asarray(penalty_and_grad(jnp.asarray(x))[1])
-        return cache[key]
-
-    project = jax.jit(space.project)
-    solver = jaxopt.ProjectedGradient(
-        fun=_with_gradient(value, gradient),
-        projection=lambda x, _: project(x),
-        has_aux=True,
-        acceleration=False,
-        maxls=maxls,
-        maxiter=maxiter,
-        tol=1e-6,
-        jit=False,
-    )
-    x, state = jnp.asarray(x0), solver.init_state(jnp.asarray(x0), hyperparams_proj=None)
-    current = float(value(x))
-    history, rejected, streak, converged = [current * scale], 0, 0, False
-    for k in range(maxiter):
-        x_next, next_state = solver.update(x, state, hyperparams_proj=None)
-        if not float(next_state.error) > solver.tol:  # the projected gradient step is ~0
-            converged = True
-            break
-        # Monotone: jaxopt accepts a step when its line search runs out; on this kinked
-        # loss such steps (and its step-size resets) jump uphill, so they are refused and
-        # the step halved.
-        trial_value = float(value(x_next))
-        if trial_value <= current:
-            x, state, current, streak = x_next, next_state, trial_value, 0
-        else:
-            rejected, streak = rejected + 1, streak + 1
-            state = next_state._replace(stepsize=0.5 * jnp.minimum(state.stepsize, 1.0))
-        history.append(current * scale)
-        if progress is not None:
-            progress(k, current * scale)
-        if streak >= MAX_REJECTED or float(state.stepsize) < 1e-6:
-            break
-    best = np.asarray(x)
-    tuned = space.gains(jnp.asarray(best))
-    start_gains = space.gains(jnp.asarray(x0))
-
-    check = jax.jit(
-        lambda x: walking_errors(space.gains(x), joints, reference, trial, settle_ticks)
-    )
-    return WalkingTuned(
-        speed=speed,
-        sample_period=sample_period,
-        gains=tuned,
-        start=start_gains,
-        table=table,
-        performance=_performance(check(jnp.asarray(best))),
-        start_performance=_performance(check(jnp.asarray(x0))),
-        table_performance=_performance(check(jnp.asarray(space.coordinates(table)))),
-        constraints=walking_constraints(tuned, joints, sample_period, margin, kh, human_damping),
-        table_constraints=walking_constraints(
-            table, joints, sample_period, margin, kh, human_damping
-        ),
-        optimiser={
-            "method": "jaxopt.ProjectedGradient (no momentum, backtracking), central-difference"
-            " gradient",
-            "iterations": len(history) - 1,
-            "rejected_steps": rejected,
-            "walks_at_most": (len(history) - 1) * (2 * 20 + maxls + 2),
-            "maxiter": maxiter,
-            "step": step,
-            "history": history,
-            "margin": margin,
-            "strides": strides,
-            "settle": settle,
-            "wall_time": time.perf_counter() - wall,
-            "scaled_coordinates": best.tolist(),
-            "objective": current * scale,
-            "converged": converged,
-            "gradient_mapping_error": float(state.error),
-        },
-        adaptation=leg.adaptation(speed, subject),
-    )
-
-
-def _performance(errors) -> dict[str, float]:
+def performance(errors: Float[Array, " 2"]) -> dict[str, float]:
+    """RMS knee and ankle errors [rad] and [deg], and the pooled objective [rad]."""
     knee, ankle = (float(e) for e in np.asarray(errors))
     pooled = math.sqrt((knee * knee + ankle * ankle) / 2)
     return {
@@ -479,4 +289,18 @@ def walking_constraints(
             "ok": worst < 1.0,
             "points": int(radii.shape[0]),
         }
+    return out
+
+
+def named_gains(gains: leg.WalkingGains) -> dict[str, float]:
+    """Flat names "STATE.JOINT.kp|kd|theta_d" -> value [SI] (GAINS.json's, in its order)."""
+    kp, kd = np.asarray(gains.stiffness), np.asarray(gains.damping)
+    theta = np.asarray(gains.equilibrium)
+    out = {}
+    for s, state in enumerate(STATES):
+        for j, name in enumerate(JOINTS):
+            out[f"{state}.{name}.kp"] = float(kp[s, j])
+            out[f"{state}.{name}.kd"] = float(kd[s, j])
+            if s < 2:
+                out[f"{state}.{name}.theta_d"] = float(theta[s, j])
     return out

@@ -122,19 +122,7 @@ def run(args: argparse.Namespace) -> int:
         or args.substeps < 1
     ):
         raise InputError("--duration, --maxiter and --substeps must be positive")
-    from tune._checkpoint import checkpoint_path
-
-    checkpoint = checkpoint_path(args.output)
-    if args.checkpoint_every < 1:
-        raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
-    if args.resume and not checkpoint.exists():
-        raise InputError("--resume: no checkpoint to continue", path=checkpoint)
-    if not args.resume and not args.force and checkpoint.exists():
-        raise InputError(
-            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
-            "to start anew (replacing it)",
-            path=checkpoint,
-        )
+    checkpoint = _checkpoint(args)
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -239,6 +227,25 @@ def run(args: argparse.Namespace) -> int:
 
     print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
     return 0
+
+
+def _checkpoint(args):
+    """GAINS.tune-checkpoint.npz beside the output: there to --resume, absent otherwise."""
+    from diffsim._errors import InputError
+    from tune._checkpoint import checkpoint_path
+
+    checkpoint = checkpoint_path(args.output)
+    if args.checkpoint_every < 1:
+        raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
+    if args.resume and not checkpoint.exists():
+        raise InputError("--resume: no checkpoint to continue", path=checkpoint)
+    if not args.resume and not args.force and checkpoint.exists():
+        raise InputError(
+            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
+            "to start anew (replacing it)",
+            path=checkpoint,
+        )
+    return checkpoint
 
 
 def _progress(bar, console):
@@ -413,7 +420,7 @@ def _print(result) -> None:
 
 
 def _walking(args: argparse.Namespace) -> int:
-    """`--task walking`: the leg's finite-state controller gains (tune._walking)."""
+    """`--task walking`: the leg's finite-state controller gains (`tune.WalkingTask`)."""
     import math
 
     from diffsim._cli._rate import controller_rate
@@ -431,59 +438,84 @@ def _walking(args: argparse.Namespace) -> int:
         raise InputError("--strides and --maxiter must be positive")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle {args.settle} must be a finite number >= 0")
-    if getattr(args, "resume", False) or args.posterior:
-        raise InputError("--resume and --posterior are not supported with --task walking")
+    if not (math.isfinite(args.human_damping) and args.human_damping >= 0):
+        raise InputError(f"--human-damping {args.human_damping} must be a finite number >= 0")
+    if args.posterior:
+        raise InputError("--posterior is not supported with --task walking")
+    checkpoint = _checkpoint(args)
     from rich.console import Console
 
+    import tune
     from diffsim._cli._progress import tune_bar
-    from tune._walking import leg_joints, tune_walking
-    from tune._walking_document import walking_gains_document
+    from tune._walking import leg_joints
 
-    console = Console(stderr=True)
-    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
-        result = _tune_walking(args, model, rate, tune_walking, leg_joints, bar)
-    if not math.isfinite(result.performance["objective"]):
-        from diffsim._errors import SimulationError
-
-        raise SimulationError("walking diverged for every gain tried; nothing written")
-    document = walking_gains_document(result, extra={"model": str(args.model)})
-    write_json(args.output, document, force=args.force)
-    _print_walking(result, args.output)
-    return 0
-
-
-def _tune_walking(args, model, rate, tune_walking, leg_joints, bar):
-    import math
-
-    def progress(k, v):
-        if bar is None:
-            print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg")
-        else:
-            bar(k, f"rms error {math.degrees(v):.4f} deg")
-
-    return tune_walking(
-        leg_joints(model, args.model),
+    joints = leg_joints(model, args.model)
+    task = tune.WalkingTask(
         speed=args.speed,
         subject=args.subject,
         strides=args.strides,
         settle=args.settle,
         sample_period=1.0 / rate,
-        margin=args.margin,
-        human_stiffness=args.human_stiffness,
-        human_damping=args.human_damping,
-        maxiter=args.maxiter,
-        progress=progress,
     )
+    constraints = tune.Constraints(
+        margin=args.margin,
+        stability=tune.StabilityRequirement(human_stiffness=tuple(args.human_stiffness)),
+        human_damping=args.human_damping,
+    )
+    solver = tune.Solver(
+        maxiter=args.maxiter,
+        checkpoint=checkpoint,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+    )
+    console = Console(stderr=True)
+    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
+        result = tune.tune(
+            joints,
+            task,
+            constraints=constraints,
+            solver=solver,
+            progress=_walking_progress(bar, console),
+        )
+    if not math.isfinite(result.performance["objective"]):
+        from diffsim._errors import SimulationError
+
+        if not args.resume:  # nothing a resume could use
+            checkpoint.unlink(missing_ok=True)
+        raise SimulationError("walking diverged for every gain tried; nothing written")
+    document = tune.gains_document(result, extra={"model": str(args.model)})
+    write_json(args.output, document, force=args.force)
+    if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
+        checkpoint.unlink(missing_ok=True)
+    _print_walking(result, args.output)
+    return 0
+
+
+def _walking_progress(bar, console):
+    """Per iteration the pooled RMS angle error [deg] (a bar on a terminal, else a line);
+    checkpoint notes as lines."""
+    import math
+
+    def show(p) -> None:
+        if p.note:
+            print(p.note) if bar is None else console.log(p.note)
+        if bar is None:
+            print(f"  iteration {p.iteration:3d}: rms error {math.degrees(p.objective):.4f} deg")
+        else:
+            bar(p.iteration, f"rms error {math.degrees(p.objective):.4f} deg")
+
+    return show
 
 
 def _print_walking(result, output) -> None:
     from diffsim._cli._text import printable
 
-    print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
-    table = "table IV/V, adapted" if result.adaptation else "table IV/V"
+    w = result.walking
+    print(printable(f"tuned walking gains at {w.speed:g} m/s -> {output}"))
+    table = "table IV/V, adapted" if w.adaptation else "table IV/V"
     for label, p in (
-        (table, result.table_performance),
-        ("passive start", result.start_performance),
+        (table, result.baseline_performance),
+        ("passive start", w.start_performance),
         ("tuned", result.performance),
     ):
         print(
@@ -495,3 +527,12 @@ def _print_walking(result, output) -> None:
         f"  {len(result.constraints)} constraints {'all met' if ok else 'VIOLATED'}; "
         f"smallest margin {worst[0]} {worst[1]['margin']:.4g}"
     )
+    o = result.optimiser
+    print(
+        f"  convergence: {'converged' if o['converged'] else 'NOT converged'} after "
+        f"{o['iterations']} iterations ({o['stop']}); gradient-mapping error "
+        f"{o['gradient_mapping_error']:.3g} (tol {o['tol']:g}), {o['rejected_steps']} steps "
+        "refused"
+    )
+    for warning in result.warnings:
+        print(f"diffsim tune: warning: {warning}", file=sys.stderr)
