@@ -4,8 +4,8 @@
      "gains": {"kp": {"value": 20.0, "unit": "N m/rad"}, ...},
      "baseline": {...}, "constraints": {...}, "performance": {...}, ...}
 
-Built by `tune.gains_document` (a tuning result) and `tune._walking_document.walking_gains_document`
-(walking: flat names "STATE.JOINT.kp|kd|theta_d"). Every gain is an object with a finite
+Built by `tune.gains_document` from a tuning result of any task (walking: flat names
+"STATE.JOINT.kp|kd|theta_d"). Every gain is an object with a finite
 number "value" and its "unit".
 """
 

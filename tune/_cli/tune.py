@@ -497,8 +497,10 @@ def _walking_progress(bar, console):
     import math
 
     def show(p) -> None:
-        if p.note:
-            print(p.note) if bar is None else console.log(p.note)
+        if p.note and bar is not None:
+            console.log(p.note)
+        elif p.note:
+            print(p.note)
         if bar is None:
             print(f"  iteration {p.iteration:3d}: rms error {math.degrees(p.objective):.4f} deg")
         else:
