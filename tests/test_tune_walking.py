@@ -185,10 +185,17 @@ def test_cli_walking_tunes_end_to_end(tmp_path, capsys):
     p, start = doc["performance"], doc["start_performance"]
     assert p["objective"] < start["objective"]
     assert doc["baseline_performance"]["rms_knee_deg"] > 0  # the table's, for the record
-    # A fresh simulation through diffsim.leg of the gains read back from the file.
+    # A fresh simulation through diffsim.leg of the gains read back from the file, on the
+    # converged contact the tuner walks (`leg.walking_loss` takes the one-iteration solver
+    # of reverse-mode gradients: another walk, 0.0259 against 0.0154 rad here).
     gains = gains_from_document(doc)
     reference = leg.load_reference_gait()
-    loss = leg.walking_loss(gains, leg.elery_joints(), reference, speed=1.1, strides=0.3)
+    trial = leg.walking_trial(reference, speed=1.1, strides=0.3)
+    model = leg.leg_mjx_model(T, iterations=leg.CONVERGED_ITERATIONS)
+    controller = leg.walking_controller(gains, reference)
+    walk = leg.simulate_leg(leg.elery_joints(), controller, trial, model=model)
+    error = np.asarray(walk.qpos[:, 3:5] - walk.reference)  # columns knee, ankle
+    loss = np.sqrt(np.mean(error * error))
     assert float(loss) == pytest.approx(p["objective"], rel=1e-6)
     # The file is not replaced without --force.
     assert main([*args, "-o", str(out)]) == 2
