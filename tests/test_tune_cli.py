@@ -78,3 +78,14 @@ def test_tune_with_a_posterior_writes_gains(model, tmp_path, capsys):
     assert main([*args[:-1], str(out2), *options, "--posterior", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "'damping'" in err and "sample 5" in err and not out2.exists()
+
+
+def test_a_flag_track_cannot_use_is_an_error_not_dropped(model, tmp_path, capsys):
+    # --human-damping is walking's: track and impedance couple a pure spring, so a value there
+    # would be ignored; it is refused before anything runs, naming the flag.
+    out = tmp_path / "GAINS.json"
+    args = ["tune", str(model), "--rate", "1000", "--task", "track", "-o", str(out)]
+    assert main([*args, "--human-damping", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "--human-damping 2" in err and "--task walking" in err and not out.exists()
+    assert len(err.strip().splitlines()) == 1

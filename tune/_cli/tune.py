@@ -48,7 +48,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="stiffnesses [N m/rad] of the person (or environment) coupled to the joint: the "
         "tuned gains must keep the coupled loop stable against each (default 100,1000,10000)",
     )
-    parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
+    parser.add_argument(
+        "--human-damping",
+        type=float,
+        default=0.0,
+        help="damping [N m s/rad] of the person coupled to the leg (--task walking only)",
+    )
     parser.add_argument(
         "--min-phase-margin",
         type=float,
@@ -122,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
         or args.substeps < 1
     ):
         raise InputError("--duration, --maxiter and --substeps must be positive")
+    if args.human_damping != 0:  # the single-joint requirement couples a pure spring
+        raise InputError(
+            f"--human-damping {args.human_damping}: only --task walking couples a damped "
+            "person; track and impedance check stability against --human-stiffness alone"
+        )
     checkpoint = _checkpoint(args)
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
