@@ -163,6 +163,31 @@ def test_a_walking_tuning_killed_and_resumed_by_the_cli_equals_an_uninterrupted_
     assert main([*args, "--resume", "-o", str(tmp_path / "Y.json")]) == 2  # no checkpoint
 
 
+def test_a_walking_result_that_misses_a_constraint_exits_3_like_every_task(
+    bowl, tmp_path, capsys, monkeypatch
+):
+    """One exit for every task: a constraint missed is exit 3, GAINS.json only with
+    --allow-infeasible, and one line naming the constraint (walking wrote and exited 0)."""
+    real = tune._walking_solve.walking_constraints
+
+    def one_missed(gains, *args):
+        out = real(gains, *args)
+        name = sorted(out)[0]
+        return {**out, name: {**out[name], "ok": False, "margin": -0.25}}
+
+    monkeypatch.setattr(tune._walking_solve, "walking_constraints", one_missed)
+    out = tmp_path / "GAINS.json"
+    args = ["tune", str(_model_file(tmp_path)), "--task", "walking", "--strides", "0.5"]
+    args += ["--human-stiffness", "100", "--maxiter", "1", "-o", str(out)]
+    assert main(args) == 3 and not out.exists()
+    captured = capsys.readouterr()
+    assert "infeasible" in captured.err and "misses by 0.25" in captured.err, captured.err
+    assert "nothing written" in captured.err and f"-> {out}" not in captured.out
+    assert main([*args, "--allow-infeasible", "--force"]) == 3 and out.exists()
+    doc = json.loads(out.read_text())
+    assert any(not c["ok"] for c in doc["constraints"].values())
+
+
 @pytest.mark.slow
 def test_a_walked_tuning_stopped_and_resumed_equals_an_uninterrupted_one(tmp_path):
     """The same with the walk itself (MJX), over 0.3 stride and 2 iterations; a checkpoint

@@ -199,7 +199,6 @@ def run(args: argparse.Namespace) -> int:
         if not args.resume:
             checkpoint.unlink(missing_ok=True)
         raise
-    feasible = result.status == "feasible"
     document = tune.gains_document(
         result,
         extra={
@@ -213,30 +212,40 @@ def run(args: argparse.Namespace) -> int:
         },
     )
     _print(result)
-    if not feasible:
-        name, margin = result.binding
-        written = (
-            f"written to {args.output} (--allow-infeasible)"
-            if args.allow_infeasible
-            else ("nothing written (--allow-infeasible writes them)")
-        )
-        if args.allow_infeasible:
-            write_json(args.output, document, force=args.force)
-        if not args.keep_checkpoint:  # finished, feasible or not: nothing left to resume
-            checkpoint.unlink(missing_ok=True)
-        print(
-            f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
-            f"violation found: {name} misses by {-margin:.4g} ({_unit(result, name)}); {written}",
-            file=sys.stderr,
-        )
-        return INFEASIBLE
-    write_json(args.output, document, force=args.force)
+    code = _finish(args, result, document, checkpoint)
+    if code == 0:
+        from diffsim._cli._text import printable
+
+        print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
+    return code
+
+
+def _finish(args, result, document: dict, checkpoint) -> int:
+    """GAINS.json written (an infeasible result only with --allow-infeasible, exit 3 either
+    way) and the checkpoint dropped unless kept: every task ends here."""
+    from diffsim._files import write_json
+
+    feasible = result.status == "feasible"
+    if feasible or args.allow_infeasible:
+        write_json(args.output, document, force=args.force)
     if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
         checkpoint.unlink(missing_ok=True)
-    from diffsim._cli._text import printable
-
-    print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
-    return 0
+    if feasible:
+        return 0
+    name, margin = result.binding
+    written = (
+        f"written to {args.output} (--allow-infeasible)"
+        if args.allow_infeasible
+        else ("nothing written (--allow-infeasible writes them)")
+    )
+    unit = _unit(result, name)
+    print(
+        f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
+        f"violation found: {name} misses by {-margin:.4g}{f' ({unit})' if unit else ''}; "
+        f"{written}",
+        file=sys.stderr,
+    )
+    return INFEASIBLE
 
 
 def _checkpoint(args):
@@ -494,11 +503,9 @@ def _walking(args: argparse.Namespace) -> int:
             checkpoint.unlink(missing_ok=True)
         raise SimulationError("walking diverged for every gain tried; nothing written")
     document = tune.gains_document(result, extra={"model": str(args.model)})
-    write_json(args.output, document, force=args.force)
-    if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
-        checkpoint.unlink(missing_ok=True)
-    _print_walking(result, args.output)
-    return 0
+    writes = result.status == "feasible" or args.allow_infeasible
+    _print_walking(result, args.output if writes else None)
+    return _finish(args, result, document, checkpoint)
 
 
 def _walking_progress(bar, console):
@@ -523,7 +530,8 @@ def _print_walking(result, output) -> None:
     from diffsim._cli._text import printable
 
     w = result.walking
-    print(printable(f"tuned walking gains at {w.speed:g} m/s -> {output}"))
+    written = output is not None
+    print(printable(f"tuned walking gains at {w.speed:g} m/s" + (f" -> {output}" * written)))
     table = "table IV/V, adapted" if w.adaptation else "table IV/V"
     for label, p in (
         (table, result.baseline_performance),
