@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     if args.task == "walking":
         return _walking(args)
     from diffsim._errors import InputError
-    from diffsim._files import check_writable, write_json
+    from diffsim._files import check_writable
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
@@ -444,7 +444,7 @@ def _walking(args: argparse.Namespace) -> int:
 
     from diffsim._cli._rate import controller_rate
     from diffsim._errors import InputError
-    from diffsim._files import check_writable, write_json
+    from diffsim._files import check_writable
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
