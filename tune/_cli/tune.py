@@ -48,7 +48,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="stiffnesses [N m/rad] of the person (or environment) coupled to the joint: the "
         "tuned gains must keep the coupled loop stable against each (default 100,1000,10000)",
     )
-    parser.add_argument("--human-damping", type=float, default=0.0, help="[N m s/rad]")
+    parser.add_argument(
+        "--human-damping",
+        type=float,
+        default=0.0,
+        help="damping [N m s/rad] of the person coupled to the leg (--task walking only)",
+    )
     parser.add_argument(
         "--min-phase-margin",
         type=float,
@@ -113,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     if args.task == "walking":
         return _walking(args)
     from diffsim._errors import InputError
-    from diffsim._files import check_writable, write_json
+    from diffsim._files import check_writable
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
@@ -131,21 +136,14 @@ def run(args: argparse.Namespace) -> int:
         or args.substeps < 1
     ):
         raise InputError("--duration, --maxiter and --substeps must be positive")
-    from tune._checkpoint import checkpoint_path
-
-    checkpoint = checkpoint_path(args.output)
     if args.optimise_samples < 0:
         raise InputError(f"--optimise-samples {args.optimise_samples} must be >= 0 (0: all)")
-    if args.checkpoint_every < 1:
-        raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
-    if args.resume and not checkpoint.exists():
-        raise InputError("--resume: no checkpoint to continue", path=checkpoint)
-    if not args.resume and not args.force and checkpoint.exists():
+    if args.human_damping != 0:  # the single-joint requirement couples a pure spring
         raise InputError(
-            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
-            "to start anew (replacing it)",
-            path=checkpoint,
+            f"--human-damping {args.human_damping}: only --task walking couples a damped "
+            "person; track and impedance check stability against --human-stiffness alone"
         )
+    checkpoint = _checkpoint(args)
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -213,7 +211,6 @@ def run(args: argparse.Namespace) -> int:
         if not args.resume:
             checkpoint.unlink(missing_ok=True)
         raise
-    feasible = result.status == "feasible"
     document = tune.gains_document(
         result,
         extra={
@@ -227,30 +224,59 @@ def run(args: argparse.Namespace) -> int:
         },
     )
     _print(result)
-    if not feasible:
-        name, margin = result.binding
-        written = (
-            f"written to {args.output} (--allow-infeasible)"
-            if args.allow_infeasible
-            else ("nothing written (--allow-infeasible writes them)")
-        )
-        if args.allow_infeasible:
-            write_json(args.output, document, force=args.force)
-        if not args.keep_checkpoint:  # finished, feasible or not: nothing left to resume
-            checkpoint.unlink(missing_ok=True)
-        print(
-            f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
-            f"violation found: {name} misses by {-margin:.4g} ({_unit(result, name)}); {written}",
-            file=sys.stderr,
-        )
-        return INFEASIBLE
-    write_json(args.output, document, force=args.force)
+    code = _finish(args, result, document, checkpoint)
+    if code == 0:
+        from diffsim._cli._text import printable
+
+        print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
+    return code
+
+
+def _finish(args, result, document: dict, checkpoint) -> int:
+    """GAINS.json written (an infeasible result only with --allow-infeasible, exit 3 either
+    way) and the checkpoint dropped unless kept: every task ends here."""
+    from diffsim._files import write_json
+
+    feasible = result.status == "feasible"
+    if feasible or args.allow_infeasible:
+        write_json(args.output, document, force=args.force)
     if not args.keep_checkpoint:  # only now: GAINS.json holds what it held
         checkpoint.unlink(missing_ok=True)
-    from diffsim._cli._text import printable
+    if feasible:
+        return 0
+    name, margin = result.binding
+    written = (
+        f"written to {args.output} (--allow-infeasible)"
+        if args.allow_infeasible
+        else ("nothing written (--allow-infeasible writes them)")
+    )
+    unit = _unit(result, name)
+    print(
+        f"diffsim tune: infeasible: no gains found meet every constraint; the smallest "
+        f"violation found: {name} misses by {-margin:.4g}{f' ({unit})' if unit else ''}; "
+        f"{written}",
+        file=sys.stderr,
+    )
+    return INFEASIBLE
 
-    print(printable(f"tuned {result.structure} gains for task {result.task} -> {args.output}"))
-    return 0
+
+def _checkpoint(args):
+    """GAINS.tune-checkpoint.npz beside the output: there to --resume, absent otherwise."""
+    from diffsim._errors import InputError
+    from tune._checkpoint import checkpoint_path
+
+    checkpoint = checkpoint_path(args.output)
+    if args.checkpoint_every < 1:
+        raise InputError(f"--checkpoint-every {args.checkpoint_every} must be at least 1")
+    if args.resume and not checkpoint.exists():
+        raise InputError("--resume: no checkpoint to continue", path=checkpoint)
+    if not args.resume and not args.force and checkpoint.exists():
+        raise InputError(
+            "exists: the state of an earlier tuning; pass --resume to continue it or --force "
+            "to start anew (replacing it)",
+            path=checkpoint,
+        )
+    return checkpoint
 
 
 def _progress(bar, console):
@@ -433,12 +459,12 @@ def _optimised_over(robust) -> str:
 
 
 def _walking(args: argparse.Namespace) -> int:
-    """`--task walking`: the leg's finite-state controller gains (tune._walking)."""
+    """`--task walking`: the leg's finite-state controller gains (`tune.WalkingTask`)."""
     import math
 
     from diffsim._cli._rate import controller_rate
     from diffsim._errors import InputError
-    from diffsim._files import check_writable, write_json
+    from diffsim._files import check_writable
     from diffsim.documents.model import load_model
 
     check_writable(args.output, force=args.force)
@@ -451,59 +477,85 @@ def _walking(args: argparse.Namespace) -> int:
         raise InputError("--strides and --maxiter must be positive")
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise InputError(f"--settle {args.settle} must be a finite number >= 0")
-    if getattr(args, "resume", False) or args.posterior:
-        raise InputError("--resume and --posterior are not supported with --task walking")
+    if not (math.isfinite(args.human_damping) and args.human_damping >= 0):
+        raise InputError(f"--human-damping {args.human_damping} must be a finite number >= 0")
+    if args.posterior:
+        raise InputError("--posterior is not supported with --task walking")
+    checkpoint = _checkpoint(args)
     from rich.console import Console
 
+    import tune
     from diffsim._cli._progress import tune_bar
-    from tune._walking import leg_joints, tune_walking
-    from tune._walking_document import walking_gains_document
+    from tune._walking import leg_joints
 
-    console = Console(stderr=True)
-    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
-        result = _tune_walking(args, model, rate, tune_walking, leg_joints, bar)
-    if not math.isfinite(result.performance["objective"]):
-        from diffsim._errors import SimulationError
-
-        raise SimulationError("walking diverged for every gain tried; nothing written")
-    document = walking_gains_document(result, extra={"model": str(args.model)})
-    write_json(args.output, document, force=args.force)
-    _print_walking(result, args.output)
-    return 0
-
-
-def _tune_walking(args, model, rate, tune_walking, leg_joints, bar):
-    import math
-
-    def progress(k, v):
-        if bar is None:
-            print(f"  iteration {k:3d}: rms error {math.degrees(v):.4f} deg")
-        else:
-            bar(k, f"rms error {math.degrees(v):.4f} deg")
-
-    return tune_walking(
-        leg_joints(model, args.model),
+    joints = leg_joints(model, args.model)
+    task = tune.WalkingTask(
         speed=args.speed,
         subject=args.subject,
         strides=args.strides,
         settle=args.settle,
         sample_period=1.0 / rate,
-        margin=args.margin,
-        human_stiffness=args.human_stiffness,
-        human_damping=args.human_damping,
-        maxiter=args.maxiter,
-        progress=progress,
     )
+    constraints = tune.Constraints(
+        margin=args.margin,
+        stability=tune.StabilityRequirement(human_stiffness=tuple(args.human_stiffness)),
+        human_damping=args.human_damping,
+    )
+    solver = tune.Solver(
+        maxiter=args.maxiter,
+        checkpoint=checkpoint,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+    )
+    console = Console(stderr=True)
+    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
+        result = tune.tune(
+            joints,
+            task,
+            constraints=constraints,
+            solver=solver,
+            progress=_walking_progress(bar, console),
+        )
+    if not math.isfinite(result.performance["objective"]):
+        from diffsim._errors import SimulationError
+
+        if not args.resume:  # nothing a resume could use
+            checkpoint.unlink(missing_ok=True)
+        raise SimulationError("walking diverged for every gain tried; nothing written")
+    document = tune.gains_document(result, extra={"model": str(args.model)})
+    writes = result.status == "feasible" or args.allow_infeasible
+    _print_walking(result, args.output if writes else None)
+    return _finish(args, result, document, checkpoint)
+
+
+def _walking_progress(bar, console):
+    """Per iteration the pooled RMS angle error [deg] (a bar on a terminal, else a line);
+    checkpoint notes as lines."""
+    import math
+
+    def show(p) -> None:
+        if p.note and bar is not None:
+            console.log(p.note)
+        elif p.note:
+            print(p.note)
+        if bar is None:
+            print(f"  iteration {p.iteration:3d}: rms error {math.degrees(p.objective):.4f} deg")
+        else:
+            bar(p.iteration, f"rms error {math.degrees(p.objective):.4f} deg")
+
+    return show
 
 
 def _print_walking(result, output) -> None:
     from diffsim._cli._text import printable
 
-    print(printable(f"tuned walking gains at {result.speed:g} m/s -> {output}"))
-    table = "table IV/V, adapted" if result.adaptation else "table IV/V"
+    w = result.walking
+    written = output is not None
+    print(printable(f"tuned walking gains at {w.speed:g} m/s" + (f" -> {output}" * written)))
+    table = "table IV/V, adapted" if w.adaptation else "table IV/V"
     for label, p in (
-        (table, result.table_performance),
-        ("passive start", result.start_performance),
+        (table, result.baseline_performance),
+        ("passive start", w.start_performance),
         ("tuned", result.performance),
     ):
         print(
@@ -515,3 +567,12 @@ def _print_walking(result, output) -> None:
         f"  {len(result.constraints)} constraints {'all met' if ok else 'VIOLATED'}; "
         f"smallest margin {worst[0]} {worst[1]['margin']:.4g}"
     )
+    o = result.optimiser
+    print(
+        f"  convergence: {'converged' if o['converged'] else 'NOT converged'} after "
+        f"{o['iterations']} iterations ({o['stop']}); gradient-mapping error "
+        f"{o['gradient_mapping_error']:.3g} (tol {o['tol']:g}), {o['rejected_steps']} steps "
+        "refused"
+    )
+    for warning in result.warnings:
+        print(f"diffsim tune: warning: {warning}", file=sys.stderr)
