@@ -90,9 +90,7 @@ def test_shares_are_over_all_samples_and_a_miss_outside_the_subset_is_infeasible
     r = result.robust
     assert r["samples"] == n and r["optimised_over"]["samples"] == m
     assert r["optimised_over"]["of"] == n
-    check = dict(
-        margin=0.02, stability=NO_MARGINS, bounds=_bounds(result), fraction=1.0, mesh=None
-    )
+    check = dict(margin=0.02, stability=NO_MARGINS, bounds=_bounds(result), fraction=1.0, mesh=None)
     joints = tune.batch_joints(joint, samples, names)
     direct = tune.verify(joint, joints, task, "pd", result.gains, **check)
     assert r["fractions"] == direct["robust"]["fractions"]
