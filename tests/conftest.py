@@ -78,3 +78,17 @@ def simulated_chirp_trial(joint, inputs, *, seed: int = 0):
         "torque": ds.Channel(np.asarray(inputs.torque), "N m"),
     }
     return ds.Trial("chirp", "chirp", "rotary", np.asarray(inputs.time), channels)
+
+
+def write_knee_model(tmp_path: Path) -> Path:
+    """MODEL.json of an identified knee (link inertia included) that on the leg is Elery's knee
+    again (damping 0.4169 N m s/rad): the walking tuning's CLI tests tune it."""
+    import json
+
+    import diffsim
+
+    joint = diffsim.Joint(inertia=0.0696, damping=0.4169, coulomb=0.2, friction="coulomb")
+    doc = diffsim.model_document(joint, names=["inertia", "damping", "coulomb"])
+    path = tmp_path / "KNEE.json"
+    path.write_text(json.dumps(doc))
+    return path

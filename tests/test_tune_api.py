@@ -18,6 +18,7 @@ import tune
 import tune._walking_solve
 from diffsim import leg
 from diffsim._cli import main
+from tests.conftest import write_knee_model
 from tune._checkpoint import checkpoint_path
 from tune._document import gains_from_document
 
@@ -121,15 +122,6 @@ def test_gains_document_writes_the_walking_layout(whole):
     np.testing.assert_array_equal(back.equilibrium, result.walking.gains.equilibrium)
 
 
-def _model_file(tmp_path):
-    """An identified knee (link inertia included): on the leg it is Elery's knee again."""
-    joint = diffsim.Joint(inertia=0.0696, damping=B, coulomb=0.2, friction="coulomb")
-    doc = diffsim.model_document(joint, names=["inertia", "damping", "coulomb"])
-    path = tmp_path / "KNEE.json"
-    path.write_text(json.dumps(doc))
-    return path
-
-
 class _Killed(Exception):
     pass
 
@@ -147,7 +139,7 @@ def test_a_walking_tuning_killed_and_resumed_by_the_cli_equals_an_uninterrupted_
     out = tmp_path / "GAINS.json"
     with pytest.raises(_Killed):
         _tune(maxiter=4, checkpoint=checkpoint_path(out), checkpoint_every=1, progress=kill_after_2)
-    args = ["tune", str(_model_file(tmp_path)), "--task", "walking", "--strides", "0.5"]
+    args = ["tune", str(write_knee_model(tmp_path)), "--task", "walking", "--strides", "0.5"]
     args += ["--human-stiffness", "100", "--maxiter", "4", "-o", str(out)]
     assert main([*args]) == 2  # a checkpoint there: --resume it, or --force anew
     assert not out.exists()
@@ -177,7 +169,7 @@ def test_a_walking_result_that_misses_a_constraint_exits_3_like_every_task(
 
     monkeypatch.setattr(tune._walking_solve, "walking_constraints", one_missed)
     out = tmp_path / "GAINS.json"
-    args = ["tune", str(_model_file(tmp_path)), "--task", "walking", "--strides", "0.5"]
+    args = ["tune", str(write_knee_model(tmp_path)), "--task", "walking", "--strides", "0.5"]
     args += ["--human-stiffness", "100", "--maxiter", "1", "-o", str(out)]
     assert main(args) == 3 and not out.exists()
     captured = capsys.readouterr()

@@ -12,6 +12,7 @@ import diffsim
 import tune
 from diffsim import leg
 from diffsim._cli import main
+from tests.conftest import write_knee_model
 from tune import passivity_margin, spectral_radius
 from tune._document import gains_from_document
 from tune._walking import (
@@ -148,18 +149,9 @@ def _same(a, b) -> bool:
     return all(np.array_equal(x, y) for x, y in leaves)
 
 
-def _model_file(tmp_path):
-    """An identified knee (link inertia included): on the leg it is Elery's knee again."""
-    joint = diffsim.Joint(inertia=0.0696, damping=B, coulomb=0.2, friction="coulomb")
-    doc = diffsim.model_document(joint, names=["inertia", "damping", "coulomb"])
-    path = tmp_path / "KNEE.json"
-    path.write_text(json.dumps(doc))
-    return path
-
-
 def test_cli_walking_bad_speed_is_an_input_error(tmp_path, capsys):
     out = tmp_path / "GAINS.json"
-    args = ["tune", str(_model_file(tmp_path)), "--task", "walking", "--speed", "2.5"]
+    args = ["tune", str(write_knee_model(tmp_path)), "--task", "walking", "--speed", "2.5"]
     assert main([*args, "-o", str(out)]) == 2
     assert "Table V" in capsys.readouterr().err and not out.exists()
 
@@ -170,7 +162,7 @@ def test_cli_walking_tunes_end_to_end(tmp_path, capsys):
     falls below the passive start's (over so short a walk not below the table gains', whose
     large K_d is not passive; the slow test compares a whole stride), every constraint holds, and a fresh simulation of the written gains reproduces the
     recorded errors."""
-    model = _model_file(tmp_path)
+    model = write_knee_model(tmp_path)
     out = tmp_path / "GAINS.json"
     args = ["tune", str(model), "--task", "walking", "--strides", "0.3", "--maxiter", "2"]
     assert main([*args, "--human-stiffness", "100,10000", "-o", str(out)]) == 0
