@@ -363,7 +363,6 @@ def js(document) -> str:
     return json.dumps(document, indent=1)  # NaN and Infinity as Python's json writes them
 
 
-
 # The chain's account the report prints (required with any mcmc object): a complete one, so a
 # case's error is about the field it breaks.
 CHAIN = {
@@ -371,6 +370,7 @@ CHAIN = {
     "acceptance_fraction": 0.3, "steps_per_autocorrelation_time": 10.0,
     "likelihood": {"noise": "gaussian"},
 }  # fmt: skip
+
 
 def model_cases() -> None:
     m = "model"
