@@ -116,7 +116,9 @@ def run(args: argparse.Namespace) -> int:
 
     jax.config.update("jax_enable_x64", True)
     if args.task == "walking":
-        return _walking(args)
+        from .walking import run_walking
+
+        return run_walking(args)
     from diffsim._errors import InputError
     from diffsim._files import check_writable
     from diffsim.documents.model import load_model
@@ -143,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
             f"--human-damping {args.human_damping}: only --task walking couples a damped "
             "person; track and impedance check stability against --human-stiffness alone"
         )
-    checkpoint = _checkpoint(args)
+    checkpoint = checkpoint_file(args)
     if args.duration * rate < 2:
         raise InputError(f"--duration {args.duration} s is fewer than 2 samples at {rate:g} Hz")
     for name in ("torque_limit", "velocity_limit"):
@@ -224,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
         },
     )
     _print(result)
-    code = _finish(args, result, document, checkpoint)
+    code = finish(args, result, document, checkpoint)
     if code == 0:
         from diffsim._cli._text import printable
 
@@ -232,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def _finish(args, result, document: dict, checkpoint) -> int:
+def finish(args, result, document: dict, checkpoint) -> int:
     """GAINS.json written (an infeasible result only with --allow-infeasible, exit 3 either
     way) and the checkpoint dropped unless kept: every task ends here."""
     from diffsim._files import write_json
@@ -260,7 +262,7 @@ def _finish(args, result, document: dict, checkpoint) -> int:
     return INFEASIBLE
 
 
-def _checkpoint(args):
+def checkpoint_file(args):
     """GAINS.tune-checkpoint.npz beside the output: there to --resume, absent otherwise."""
     from diffsim._errors import InputError
     from tune._checkpoint import checkpoint_path
@@ -456,123 +458,3 @@ def _optimised_over(robust) -> str:
     if o is None or o["samples"] == o["of"]:
         return ""
     return f" (verified over all; the optimiser worked on {o['samples']} of them)"
-
-
-def _walking(args: argparse.Namespace) -> int:
-    """`--task walking`: the leg's finite-state controller gains (`tune.WalkingTask`)."""
-    import math
-
-    from diffsim._cli._rate import controller_rate
-    from diffsim._errors import InputError
-    from diffsim._files import check_writable
-    from diffsim.documents.model import load_model
-
-    check_writable(args.output, force=args.force)
-    model = load_model(args.model)
-    rate = 1000.0 if args.rate is None and model.sample_rate is None else None
-    rate = rate or controller_rate(model, args.rate, args.model)
-    if args.margin is not None and not (math.isfinite(args.margin) and args.margin >= 0):
-        raise InputError(f"--margin {args.margin} must be a finite number >= 0")
-    if not (math.isfinite(args.strides) and args.strides > 0) or args.maxiter < 1:
-        raise InputError("--strides and --maxiter must be positive")
-    if not (math.isfinite(args.settle) and args.settle >= 0):
-        raise InputError(f"--settle {args.settle} must be a finite number >= 0")
-    if not (math.isfinite(args.human_damping) and args.human_damping >= 0):
-        raise InputError(f"--human-damping {args.human_damping} must be a finite number >= 0")
-    if args.posterior:
-        raise InputError("--posterior is not supported with --task walking")
-    checkpoint = _checkpoint(args)
-    from rich.console import Console
-
-    import tune
-    from diffsim._cli._progress import tune_bar
-    from tune._walking import leg_joints
-
-    joints = leg_joints(model, args.model)
-    task = tune.WalkingTask(
-        speed=args.speed,
-        subject=args.subject,
-        strides=args.strides,
-        settle=args.settle,
-        sample_period=1.0 / rate,
-    )
-    constraints = tune.Constraints(
-        margin=args.margin,
-        stability=tune.StabilityRequirement(human_stiffness=tuple(args.human_stiffness)),
-        human_damping=args.human_damping,
-    )
-    solver = tune.Solver(
-        maxiter=args.maxiter,
-        checkpoint=checkpoint,
-        checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
-    )
-    console = Console(stderr=True)
-    with tune_bar(console, args.maxiter, console.is_terminal) as bar:
-        result = tune.tune(
-            joints,
-            task,
-            constraints=constraints,
-            solver=solver,
-            progress=_walking_progress(bar, console),
-        )
-    if not math.isfinite(result.performance["objective"]):
-        from diffsim._errors import SimulationError
-
-        if not args.resume:  # nothing a resume could use
-            checkpoint.unlink(missing_ok=True)
-        raise SimulationError("walking diverged for every gain tried; nothing written")
-    document = tune.gains_document(result, extra={"model": str(args.model)})
-    writes = result.status == "feasible" or args.allow_infeasible
-    _print_walking(result, args.output if writes else None)
-    return _finish(args, result, document, checkpoint)
-
-
-def _walking_progress(bar, console):
-    """Per iteration the pooled RMS angle error [deg] (a bar on a terminal, else a line);
-    checkpoint notes as lines."""
-    import math
-
-    def show(p) -> None:
-        if p.note and bar is not None:
-            console.log(p.note)
-        elif p.note:
-            print(p.note)
-        if bar is None:
-            print(f"  iteration {p.iteration:3d}: rms error {math.degrees(p.objective):.4f} deg")
-        else:
-            bar(p.iteration, f"rms error {math.degrees(p.objective):.4f} deg")
-
-    return show
-
-
-def _print_walking(result, output) -> None:
-    from diffsim._cli._text import printable
-
-    w = result.walking
-    written = output is not None
-    print(printable(f"tuned walking gains at {w.speed:g} m/s" + (f" -> {output}" * written)))
-    table = "table IV/V, adapted" if w.adaptation else "table IV/V"
-    for label, p in (
-        (table, result.baseline_performance),
-        ("passive start", w.start_performance),
-        ("tuned", result.performance),
-    ):
-        print(
-            f"  {label:19s} rms knee {p['rms_knee_deg']:.3f} deg, ankle {p['rms_ankle_deg']:.3f} deg"
-        )
-    worst = min(result.constraints.items(), key=lambda item: item[1]["margin"])
-    ok = all(c["ok"] for c in result.constraints.values())
-    print(
-        f"  {len(result.constraints)} constraints {'all met' if ok else 'VIOLATED'}; "
-        f"smallest margin {worst[0]} {worst[1]['margin']:.4g}"
-    )
-    o = result.optimiser
-    print(
-        f"  convergence: {'converged' if o['converged'] else 'NOT converged'} after "
-        f"{o['iterations']} iterations ({o['stop']}); gradient-mapping error "
-        f"{o['gradient_mapping_error']:.3g} (tol {o['tol']:g}), {o['rejected_steps']} steps "
-        "refused"
-    )
-    for warning in result.warnings:
-        print(f"diffsim tune: warning: {warning}", file=sys.stderr)
