@@ -181,13 +181,7 @@ def run(args: argparse.Namespace) -> int:
             min_phase_margin_deg=args.min_phase_margin,
         ),
     )
-    solver = tune.Solver(
-        maxiter=args.maxiter,
-        checkpoint=checkpoint,
-        checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
-        samples=args.optimise_samples or None,
-    )
+    solver = solver_of(args, checkpoint, samples=args.optimise_samples or None)
     from rich.console import Console
 
     from diffsim._cli._progress import tune_bar
@@ -260,6 +254,19 @@ def finish(args, result, document: dict, checkpoint) -> int:
         file=sys.stderr,
     )
     return INFEASIBLE
+
+
+def solver_of(args, checkpoint, samples: int | None = None):
+    """`tune.Solver` from the flags every task shares (iterations, checkpoint, resume)."""
+    import tune
+
+    return tune.Solver(
+        maxiter=args.maxiter,
+        checkpoint=checkpoint,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+        samples=samples,
+    )
 
 
 def checkpoint_file(args):

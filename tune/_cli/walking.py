@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .tune import checkpoint_file, finish
+from .tune import checkpoint_file, finish, solver_of
 
 
 def run_walking(args: argparse.Namespace) -> int:
@@ -53,12 +53,7 @@ def run_walking(args: argparse.Namespace) -> int:
         stability=tune.StabilityRequirement(human_stiffness=tuple(args.human_stiffness)),
         human_damping=args.human_damping,
     )
-    solver = tune.Solver(
-        maxiter=args.maxiter,
-        checkpoint=checkpoint,
-        checkpoint_every=args.checkpoint_every,
-        resume=args.resume,
-    )
+    solver = solver_of(args, checkpoint)
     console = Console(stderr=True)
     with tune_bar(console, args.maxiter, console.is_terminal) as bar:
         result = tune.tune(
