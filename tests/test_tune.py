@@ -123,3 +123,49 @@ def test_robust_constraints_hold_for_99_percent_of_samples():
     assert np.mean(margin >= 0.02) >= 0.99 and np.mean(margin >= 0.02) < 1.0
     assert sorted(r["violations"]["passivity"]) == np.flatnonzero(margin < 0.02).tolist()
     assert result.performance["mean_objective"] < result.baseline_performance["mean_objective"]
+
+
+def test_objective_derivatives_by_forward_mode_equal_reverse_mode_and_differences():
+    """The tuner's simulated terms are differentiated by one forward pass per gain (a custom
+    JVP rule); what `jax.grad`, `jax.jacrev` and the curvature's forward-over-reverse get must
+    be the derivative of the plain simulation, and agree with central differences."""
+    from tune import _objectives as O
+    from tune import _problem as P
+
+    joint = diffsim.Joint(inertia=0.07, damping=0.4, coulomb=0.1, friction="coulomb")
+    task = tune.Task(tune.default_reference(RATE, duration=0.4), "track", substeps=3)
+    samples = np.array([[0.3, 0.06], [0.4, 0.07], [0.5, 0.09]])
+    joints = tune.batch_joints(joint, samples, ("damping", "inertia"))
+    weights = jnp.array([1.0, 2.0, 1.0])
+    static = P.Static("pd", NO_MARGINS, 1.0, 3, 5.0, float("inf"))
+    scale = jnp.array([400.0, 2.0])
+    problem = P.Problem(
+        joints, weights, task, scale, jnp.zeros(2), jnp.zeros(()), (jnp.zeros(2), jnp.ones(2)),
+        jnp.asarray(0.02),
+    )  # fmt: skip
+
+    def plain(x):  # the same mean cost and peak torque without the custom rule
+        controller = O.build_controller("pd", P.gains_of(x, problem, static))
+        out = jax.vmap(lambda j: O.evaluate(j, controller, task))(joints)
+        f = jnp.sum(weights * out["cost"]) / jnp.sum(weights) / problem.reference
+        return f, out["peak_torque"]
+
+    def ours(x):
+        f, out = P._objective(x, problem, static)
+        return f, out["peak_torque"]
+
+    ours, plain = jax.jit(ours), jax.jit(plain)  # eagerly, every primitive would compile
+    x = jnp.array([0.6, 0.3])
+    grad = jax.jit(jax.grad(lambda y: ours(y)[0]))(x)
+    np.testing.assert_allclose(grad, jax.jit(jax.grad(lambda y: plain(y)[0]))(x), rtol=1e-10)
+    np.testing.assert_allclose(
+        jax.jit(jax.jacrev(lambda y: ours(y)[1]))(x),
+        jax.jit(jax.jacrev(lambda y: plain(y)[1]))(x),
+        rtol=1e-10,
+    )
+    h = 1e-6
+    central = [(ours(x + h * e)[0] - ours(x - h * e)[0]) / (2 * h) for e in jnp.eye(2)]
+    np.testing.assert_allclose(grad, np.array(central), rtol=1e-5)
+    # Forward over reverse (the curvature that stretches the coordinates) through the rule.
+    hessian = jax.jit(jax.hessian(lambda y: plain(y)[0]))(x)
+    np.testing.assert_allclose(P.curvature(x, problem, static), jnp.diag(hessian), rtol=1e-8)

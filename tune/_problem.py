@@ -106,10 +106,39 @@ def terms(x, problem: Problem, static: Static) -> tuple[Float[Array, ""], Float[
 
 def _objective(x, problem: Problem, static: Static):
     """(f(x), every simulated term per sample)."""
-    controller = O.build_controller(static.structure, gains_of(x, problem, static))
-    out = jax.vmap(lambda j: O.evaluate(j, controller, problem.task))(problem.joints)
+    out = _simulated(x, problem, static)
     w = problem.weights
     return jnp.sum(w * out["cost"]) / jnp.sum(w) / problem.reference, out
+
+
+def _simulated(x, problem: Problem, static: Static) -> dict:
+    """Every simulated term per sample, differentiated in forward mode whatever asks.
+
+    A tuning has two to four gains and hundreds of sampled joints over thousands of ticks:
+    the Jacobian of the terms by one forward pass per gain costs less than one reverse pass
+    through the checkpointed simulation (which recomputes every tick and walks the substep
+    loop backwards), so the derivative rule computes that Jacobian and a reverse-mode
+    caller (`jax.grad`) only transposes its product with the tangent.
+    """
+
+    def simulate(y):
+        controller = O.build_controller(static.structure, gains_of(y, problem, static))
+        return jax.vmap(lambda j: O.evaluate(j, controller, problem.task))(problem.joints)
+
+    @jax.custom_jvp
+    def terms_of(y):
+        return simulate(y)
+
+    @terms_of.defjvp
+    def _(primals, tangents):
+        (y,), (dy,) = primals, tangents
+        basis = jnp.eye(y.shape[0], dtype=y.dtype)
+        value, columns = jax.vmap(lambda e: jax.jvp(simulate, (y,), (e,)), out_axes=(None, 0))(
+            basis
+        )
+        return value, jax.tree.map(lambda c: jnp.tensordot(dy, c, axes=1), columns)
+
+    return terms_of(x)
 
 
 def upper_quantile(values: Float[Array, " rows"], weights, static: Static) -> Float[Array, ""]:
