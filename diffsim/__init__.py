@@ -29,6 +29,7 @@ _EXPORTS = {
     "TrialInputs": "._simulate",
     "simulate": "._simulate",
     "simulate_cost": "._simulate",
+    "loop_unroll": "._simulate",
     "Tick": "._simulate",
     "trial_inputs": "._simulate",
     "Model": ".documents.model",

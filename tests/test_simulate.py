@@ -171,6 +171,37 @@ def test_vmap_equals_loop():
         np.testing.assert_array_equal(batched.position[i], one.position)
 
 
+@pytest.mark.parametrize("unroll", [2, 4, 7])
+def test_unrolled_loop_gives_the_same_trajectory_and_gradient(unroll):
+    """`unroll` changes the loop's shape, not its arithmetic: a trial whose length is no
+    multiple of it (the scan's remainder), closed loop with Coulomb friction reversing."""
+    joint = ds.Joint(inertia=0.07, damping=0.3, coulomb=0.2, friction="coulomb")
+    inputs = ds.trial_inputs(
+        PERIOD, reference=0.2 * np.sin(2 * np.pi * 3 * np.arange(203) * PERIOD)
+    )
+    controller = C.PD(kp=40.0, kd=0.5)
+
+    def run(k, u):
+        return ds.simulate(joint, C.PD(kp=k, kd=0.5), inputs, substeps=5, unroll=u)
+
+    plain, unrolled = (jax.jit(run, static_argnums=1)(controller.kp, u) for u in (1, unroll))
+    np.testing.assert_allclose(unrolled.position, plain.position, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(unrolled.command, plain.command, rtol=1e-13, atol=1e-12)
+    grads = [
+        jax.jit(jax.grad(lambda k, u=u: jnp.sum(run(k, u).position ** 2)))(controller.kp)
+        for u in (1, unroll)
+    ]
+    np.testing.assert_allclose(grads[1], grads[0], rtol=1e-12)
+
+
+def test_loop_unroll_is_a_valid_unroll_for_every_batch():
+    for batch in (1, 2, 8, 128, 129, 10**6):
+        u = ds.loop_unroll(batch)
+        assert isinstance(u, int) and u >= 1
+    if jax.default_backend() == "cpu":  # measured there (the function's docstring)
+        assert ds.loop_unroll(1) == 1 and ds.loop_unroll(8) == 4 and ds.loop_unroll(512) == 1
+
+
 def test_vmap_over_gains_and_trials_equals_loop():
     joint = ds.Joint(inertia=0.07, damping=0.3)
     gains = jax.vmap(lambda kp, kd: C.PD(kp=kp, kd=kd))(

@@ -74,12 +74,14 @@ class OutputErrorResiduals(eqx.Module):
 
     problems: tuple[TrialProblem, ...]
     layout: Layout = eqx.field(static=True)
+    unroll: int = eqx.field(static=True, default=1)  # `diffsim.loop_unroll` of the batch
 
     def __call__(self, values: dict, z: Float[Array, " nuisance"]):
         joint = joint_of(values, self.layout)
         data, gaps, start = [], [], 0
         for problem, size in zip(self.problems, self.layout.sizes, strict=True):
-            r = trial_residuals(joint, z[start : start + size], problem, self.layout.substeps)
+            part = z[start : start + size]
+            r = trial_residuals(joint, part, problem, self.layout.substeps, self.unroll)
             n = problem.measured.size
             data.append(r[:n])
             gaps.append(r[n:])

@@ -10,6 +10,7 @@ from collections.abc import Callable
 import jax.numpy as jnp
 import numpy as np
 
+import diffsim
 from diffsim import InputError
 
 from . import _mcmc, _priors
@@ -68,7 +69,7 @@ def prepare(
     curvature is adjusted so that the posterior covariance is the robust one to first order."""
     options = options or SamplerOptions()
     param, layout = problem.param, problem.layout
-    residuals = OutputErrorResiduals(tuple(problem.problems), layout)
+    residuals = OutputErrorResiduals(tuple(problem.problems), layout)  # unroll set below
     k = len(param.free)
     x = np.asarray(problem.x, dtype=np.float64)
     data, _ = residuals(param.physical(jnp.asarray(x[:k])), jnp.asarray(x[k:]))
@@ -85,6 +86,16 @@ def prepare(
     if nuisance == "auto":
         nuisance = "sample" if m <= MAX_SAMPLED_NUISANCE else "profile"
     sample = nuisance == "sample"
+    dims = k + (m if sample else 0) + u.size
+    walkers = options.walkers or 2 * max(16, dims + 1)
+    if walkers < 2 * dims:
+        raise InputError(
+            f"walkers {walkers} must be even and at least 2 x {dims} dimensions",
+            parameter="walkers",
+        )
+    # Each call simulates half the ensemble's segments together: the loop shape for that batch.
+    batch = walkers // 2 * max(p.segments for p in problem.problems)
+    residuals = dataclasses.replace(residuals, unroll=diffsim.loop_unroll(batch))
     prior_ = _priors.prior([specs[n] for n in names])
     gap_scale = np.exp(u)  # the fit's weight of the continuity gaps relative to the data
     full = log_posterior(param, residuals, prior_, likelihood, m, gap_scale=gap_scale)
@@ -109,13 +120,6 @@ def prepare(
         gap_scale=gap_scale,
     )
     theta = np.concatenate([x if sample else x[:k], u])
-    dims = theta.size
-    walkers = options.walkers or 2 * max(16, dims + 1)
-    if walkers < 2 * dims:
-        raise InputError(
-            f"walkers {walkers} must be even and at least 2 x {dims} dimensions",
-            parameter="walkers",
-        )
     log_prob = _mcmc.sharded_log_prob(posterior, walkers // 2)  # walkers over the devices
     rng = np.random.default_rng(options.seed)
     initial = _initial_ensemble(posterior, theta, walkers, rng, log_prob)

@@ -221,13 +221,14 @@ def trial_joint(joint: diffsim.Joint, gravity: bool) -> diffsim.Joint:
     return dataclasses.replace(joint, terms=tuple(t for t in joint.terms if t != "gravity"))
 
 
-def simulate_problem(joint: diffsim.Joint, z, problem: TrialProblem, substeps: int):
-    """The segments' trajectories [segments, ticks + 1] and the nuisance values."""
+def simulate_problem(joint: diffsim.Joint, z, problem: TrialProblem, substeps: int, unroll=1):
+    """The segments' trajectories [segments, ticks + 1] and the nuisance values (`unroll`:
+    `diffsim.simulate`'s, the same trajectories in a loop of another shape)."""
     joint = trial_joint(joint, problem.gravity)
     nuisance = problem.nuisance(z)
 
     def one(inputs):
-        return diffsim.simulate(joint, problem.controller, inputs, substeps=substeps)
+        return diffsim.simulate(joint, problem.controller, inputs, substeps=substeps, unroll=unroll)
 
     return jax.vmap(one)(_inputs_with(problem, nuisance)), nuisance
 
@@ -242,9 +243,11 @@ def combine(problem: TrialProblem, position, end_velocity, nuisance):
     return finite(errors, _DIVERGED), finite(gap_q, _DIVERGED), finite(gap_v, _DIVERGED)
 
 
-def trial_residuals(joint, z, problem: TrialProblem, substeps: int) -> Float[Array, " residuals"]:
+def trial_residuals(
+    joint, z, problem: TrialProblem, substeps: int, unroll: int = 1
+) -> Float[Array, " residuals"]:
     """Weighted position errors of every sample, then the continuity gaps."""
-    trajectory, nuisance = simulate_problem(joint, z, problem, substeps)
+    trajectory, nuisance = simulate_problem(joint, z, problem, substeps, unroll)
     errors, gap_q, gap_v = combine(
         problem, trajectory.position, trajectory.velocity[:, -1], nuisance
     )
