@@ -3,8 +3,9 @@
     python benchmarks/main_job_profile.py [--out DIR] [--json rows.json]
 
 Runs `.ci/main-job` with a `diffsim` on PATH that runs this checkout's `python -m diffsim`
-and records, per command, the wall time and the CPU seconds (user + sys) of its process. CPU
-seconds are the figure to compare on a shared machine: other work inflates the wall time, not
+and records, per command, the wall time and the CPU seconds (user + sys) of its process, and
+the whole job's wall time (its second branch runs beside the EMPS chain, so it is less than the
+commands' sum). CPU seconds are the figure to compare on a shared machine: other work inflates the wall time, not
 them (much). The compilation cache is whatever the environment says
 (DIFFSIM_COMPILATION_CACHE=0 for a cold run, =DIR for a cache of its own).
 """
@@ -17,6 +18,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,10 +51,12 @@ def main() -> int:
         env["PYTHONPATH"] = f"{ROOT}:{env['PYTHONPATH']}" if env.get("PYTHONPATH") else str(ROOT)
         out = args.out or str(Path(scratch) / "out")
         Path(out).mkdir(parents=True, exist_ok=True)
+        start = time.perf_counter()
         with open(Path(out) / "main-job.log", "w") as transcript:  # what it printed
             code = subprocess.call(
                 [str(ROOT / ".ci" / "main-job"), out], env=env, stdout=transcript, stderr=transcript
             )
+        job = time.perf_counter() - start
         rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
     print("| command | wall [s] | CPU user+sys [s] | exit |\n|---|---:|---:|---:|")
     for row in rows:
@@ -60,7 +64,9 @@ def main() -> int:
         print(f"| `diffsim {row['command']}` | {row['wall']:.1f} | {cpu:.1f} | {row['rc']} |")
     wall = sum(r["wall"] for r in rows)
     cpu = sum(r["user"] + r["sys"] for r in rows)
-    print(f"| total ({len(rows)} commands) | {wall:.1f} | {cpu:.1f} | {code} |")
+    print(f"| sum of the {len(rows)} commands | {wall:.1f} | {cpu:.1f} | {code} |")
+    # Some commands run side by side (the job's second branch), so its wall time is its own.
+    print(f"| the job, `time .ci/main-job` | {job:.1f} | | {code} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return code
