@@ -11,7 +11,7 @@ printf 'Metadata-Version: 2.1\nName: diffsim\nVersion: 0.1.0\n' > $d/METADATA
 printf '[diffsim.commands]\nidentify = identify._cli\nreport = tune.report._cli\npassivity = tune._cli.passivity\ntune = tune._cli.tune\n' > $d/entry_points.txt
 export PYTHONPATH=$PWD:/tmp/site
 nvidia-smi -L; nproc; python3 -c 'import jax; print(jax.__version__, jax.devices())'
-PART=${PART:-all}  # kernels | mcmc | tune | all | issue18: one device call may not hold them all
+PART=${PART:-all}  # kernels | mcmc | tune | all | issue18 | compact: one device call may not hold them all
 T=/tmp/w; mkdir -p $T
 K="--batches 100000,1000000 --substeps 10 --unroll 8 --mjx-batches="
 if [ $PART = all ] || [ $PART = kernels ]; then
@@ -53,4 +53,25 @@ JAX_PLATFORMS=cuda,cpu timeout 240 python3 benchmarks/mcmc_gpu.py --batches 16,2
   --unroll 8,1 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
 JAX_PLATFORMS=cpu timeout 100 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 \
   --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
+fi
+# Issue 18 in one call of at most ~7.5 min (the timeouts sum to 450 s), for a session with
+# little device time left: the located reversal beside the plain step at batch 1e6, the
+# log-posterior's evaluations/s per walker batch on the GPU and on the same machine's CPU, and
+# the main job's robust `tune --posterior` (3 iterations) on each.
+if [ $PART = compact ]; then
+timeout 120 python3 benchmarks/gpu.py --batches 1000000 --substeps 10 --unroll 8 --mjx-batches= \
+  --variant located,plain --json $OUT/k_variants.json 2>&1 | tee $OUT/k_variants.txt
+JAX_PLATFORMS=cuda,cpu timeout 100 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096,65536 \
+  --unroll 1 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
+JAX_PLATFORMS=cpu timeout 60 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 \
+  --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
+JAX_PLATFORMS=cpu timeout 50 python3 -m diffsim identify recordings/emps.mcap --friction coulomb \
+  --mcmc --walkers 16 --steps 200 --seed 0 -o $T/m.json --force > $OUT/posterior.txt 2>&1
+for P in cuda cpu; do
+  /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P \
+    timeout 60 python3 -m diffsim tune $T/m.json --rate 1000 --task track \
+    --reference recordings/emps.mcap --posterior $T/m.posterior.npz --optimise-samples 0 \
+    --maxiter 3 -o $T/g_$P.json --force > $OUT/tune_$P.txt 2>&1
+  tail -2 $OUT/tune_$P.txt
+done
 fi
