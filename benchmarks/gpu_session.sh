@@ -34,7 +34,7 @@ fi
 if [ $PART = all ] || [ $PART = tune ]; then
 # The posterior itself from the CPU (16 walkers lose on the GPU, RESULTS.md): the same file.
 [ -f $T/m_cuda_16.json ] || JAX_PLATFORMS=cpu python3 -m diffsim identify recordings/emps.mcap --friction coulomb --mcmc --walkers 16 --steps 400 --seed 0 -o $T/m_cuda_16.json --force > /dev/null 2>&1
-for P in cuda cpu; do
+for P in $( [ "${TUNE:-1}" = 1 ] && echo cuda cpu ); do
   /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P timeout ${TUNE_TIMEOUT:-200} \
     python3 -m diffsim tune $T/m_cuda_16.json --rate 1000 --task track --reference recordings/emps.mcap \
     --posterior $T/m_cuda_16.posterior.npz --maxiter 3 -o $T/g_$P.json --force > $OUT/tune_$P.txt 2>&1
@@ -57,7 +57,7 @@ fi
 # Issue 18 in one call of at most ~7.5 min (the timeouts sum to 450 s), for a session with
 # little device time left: the located reversal beside the plain step at batch 1e6, the
 # log-posterior's evaluations/s per walker batch on the GPU and on the same machine's CPU, and
-# the main job's robust `tune --posterior` (3 iterations) on each.
+# the main job's robust `tune --posterior` (3 iterations) on each (TUNE=0: without it, 280 s).
 if [ $PART = compact ]; then
 timeout 120 python3 benchmarks/gpu.py --batches 1000000 --substeps 10 --unroll 8 --mjx-batches= \
   --variant located,plain --json $OUT/k_variants.json 2>&1 | tee $OUT/k_variants.txt
@@ -65,9 +65,9 @@ JAX_PLATFORMS=cuda,cpu timeout 100 python3 benchmarks/mcmc_gpu.py --batches 16,2
   --unroll 1 --repeats 2 --json $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_gpu.txt
 JAX_PLATFORMS=cpu timeout 60 python3 benchmarks/mcmc_gpu.py --batches 16,256,4096 --unroll 1 \
   --repeats 2 --json $OUT/mcmc_cpu.json --against $OUT/mcmc_gpu.json 2>&1 | tee $OUT/mcmc_cpu.txt
-JAX_PLATFORMS=cpu timeout 50 python3 -m diffsim identify recordings/emps.mcap --friction coulomb \
+[ "${TUNE:-1}" = 1 ] && JAX_PLATFORMS=cpu timeout 50 python3 -m diffsim identify recordings/emps.mcap --friction coulomb \
   --mcmc --walkers 16 --steps 200 --seed 0 -o $T/m.json --force > $OUT/posterior.txt 2>&1
-for P in cuda cpu; do
+for P in $( [ "${TUNE:-1}" = 1 ] && echo cuda cpu ); do
   /usr/bin/time -f "tune posterior maxiter 3 on $P: %e s wall %U user" env JAX_PLATFORMS=$P \
     timeout 60 python3 -m diffsim tune $T/m.json --rate 1000 --task track \
     --reference recordings/emps.mcap --posterior $T/m.posterior.npz --optimise-samples 0 \
