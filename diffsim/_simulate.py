@@ -123,8 +123,8 @@ def simulate(
         unroll: ticks per loop iteration (`lax.scan`'s unroll): on a GPU, several ticks fuse
             into one kernel and the state stays on chip between them (their substeps
             unrolled too); on the CPU the substeps stay a loop, and 4 ticks an iteration
-            make batches of 2 to 64 joints 1.3-1.5x faster (fewer loop dispatches) but a
-            single joint 3x slower.
+            make batches of 2 to 8 joints 1.4-1.55x faster (fewer loop dispatches) but a
+            single joint 3.6x slower (`loop_unroll`).
 
     Returns:
         The trajectory at the controller ticks.
@@ -137,15 +137,15 @@ def simulate(
 def loop_unroll(batch: int) -> int:
     """The `unroll` of `simulate` for `batch` joints simulated together on the default backend.
 
-    Measured on a 2-core x86 CPU (a closed-loop Coulomb joint, 10 substeps, 24 841 ticks): 4
-    ticks an iteration took a batch of 8 joints from 25.8 to 17.7 ms and of 64 from 65 to
-    52 ms, but a single joint from 3.3 to 12 ms and 512 joints from 385 to 408 ms: between,
-    the loop's per-iteration dispatch dominates. Elsewhere 1, the plain loop (GPU callers
-    choose their own: a block of ticks there is one fused kernel).
+    Measured on a 2-core x86 CPU (`benchmarks/loop_shapes.py`: a closed-loop Coulomb joint, 10
+    substeps, 24 841 ticks): 4 ticks an iteration made batches of 2 and 8 joints 1.55x and 1.41x
+    faster, 64 and 128 1.09x and 1.04x, but a single joint 3.6x slower and 512 joints 5 %
+    slower: between, the loop's per-iteration dispatch dominates. Elsewhere 1, the plain loop
+    (GPU callers choose their own: a block of ticks there is one fused kernel).
     """
     if jax.default_backend() != "cpu":
         return 1
-    return 4 if 2 <= batch <= 128 else 1
+    return 4 if 2 <= batch <= 64 else 1
 
 
 def simulate_cost(
