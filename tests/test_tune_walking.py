@@ -156,6 +156,16 @@ def test_cli_walking_bad_speed_is_an_input_error(tmp_path, capsys):
     assert "Table V" in capsys.readouterr().err and not out.exists()
 
 
+@pytest.mark.parametrize("flag", ["--min-gain-margin", "--min-phase-margin"])
+def test_cli_walking_refuses_the_margins_it_does_not_check(tmp_path, capsys, flag):
+    # The leg's requirement is coupled stability alone: a margin given there would be dropped.
+    out = tmp_path / "GAINS.json"
+    args = ["tune", str(write_knee_model(tmp_path)), "--task", "walking", flag, "10"]
+    assert main([*args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{flag} 10" in err and "--human-stiffness" in err and not out.exists()
+
+
 @pytest.mark.slow  # 154 s on the loaded 2 cores (three MJX compiles), ~50 s quiet?
 def test_cli_walking_tunes_end_to_end(tmp_path, capsys):
     """A short walk (0.3 stride: heel strike to mid-stance) and two iterations: the error

@@ -57,16 +57,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--min-phase-margin",
         type=float,
-        default=30.0,
         metavar="DEG",
-        help="required phase margin against each human stiffness [deg] (default %(default)g)",
+        help="required phase margin against each human stiffness [deg] (default 30; track "
+        "and impedance)",
     )
     parser.add_argument(
         "--min-gain-margin",
         type=float,
-        default=6.0,
         metavar="DB",
-        help="required gain margin against each human stiffness [dB] (default %(default)g)",
+        help="required gain margin against each human stiffness [dB] (default 6; track and "
+        "impedance)",
     )
     parser.add_argument(
         "--allow-infeasible",
@@ -126,6 +126,9 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.output, force=args.force)
     model = load_model(args.model)
     from diffsim._cli._rate import controller_rate
+
+    args.min_gain_margin = 6.0 if args.min_gain_margin is None else args.min_gain_margin
+    args.min_phase_margin = 30.0 if args.min_phase_margin is None else args.min_phase_margin
 
     rate = controller_rate(model, args.rate, args.model)
     for name in ("margin", "target_stiffness", "target_damping", "amplitude", "min_gain_margin"):

@@ -33,6 +33,13 @@ def run_walking(args: argparse.Namespace) -> int:
         raise InputError(f"--human-damping {args.human_damping} must be a finite number >= 0")
     if args.posterior:
         raise InputError("--posterior is not supported with --task walking")
+    for flag, value in (("--min-gain-margin", args.min_gain_margin),
+                        ("--min-phase-margin", args.min_phase_margin)):  # fmt: skip
+        if value is not None:  # the leg's requirement is coupled stability alone
+            raise InputError(
+                f"{flag} {value}: --task walking checks the stability of the leg coupled to "
+                "--human-stiffness and --human-damping, not gain or phase margins"
+            )
     checkpoint = checkpoint_file(args)
     from rich.console import Console
 
